@@ -1,0 +1,58 @@
+cmake_minimum_required(VERSION 3.21)
+project(dplan VERSION 0.1.0 LANGUAGES C CXX)
+
+# dplan: a C++ implementation of Diffusion Planner (Zheng et al., ICLR 2025).
+# Every dependency comes from a system package (Debian bookworm); nothing is downloaded.
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+
+option(DPLAN_BUILD_TESTS "Build the unit and integration tests" ${PROJECT_IS_TOP_LEVEL})
+option(DPLAN_BUILD_APPS "Build the dplan command-line tool" ${PROJECT_IS_TOP_LEVEL})
+option(DPLAN_BUILD_BENCH "Build the benchmarks" ${PROJECT_IS_TOP_LEVEL})
+option(DPLAN_WERROR "Treat compiler warnings as errors" OFF)
+option(DPLAN_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(dplan_helpers)
+
+# ---- dependencies -----------------------------------------------------------------------------
+find_package(Threads REQUIRED)
+find_package(SQLite3 REQUIRED)
+find_package(nlohmann_json 3.9 REQUIRED)
+find_package(CLI11 CONFIG REQUIRED)
+find_package(spdlog CONFIG REQUIRED)
+find_package(fmt CONFIG REQUIRED)
+find_package(Boost 1.71 REQUIRED)            # header-only parts: Geometry (polygons, R-trees)
+find_package(Protobuf REQUIRED)
+find_package(ZLIB REQUIRED)
+find_package(OpenSSL REQUIRED)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(GDAL CONFIG REQUIRED)          # GeoPackage reading + PROJ reprojection (nuPlan maps)
+find_package(Torch REQUIRED)
+find_package(SUMO CONFIG QUIET)             # embedded world (libsumo); optional until it is used
+
+if(DPLAN_BUILD_TESTS)
+  find_package(GTest REQUIRED)
+endif()
+if(DPLAN_BUILD_BENCH)
+  find_package(benchmark REQUIRED)
+endif()
+
+dplan_git_revision(DPLAN_GIT_REVISION)
+configure_file(cmake/version.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/dplan/core/version.hpp @ONLY)
+
+add_subdirectory(src)
+if(DPLAN_BUILD_APPS)
+  add_subdirectory(apps/dplan)
+endif()
+if(DPLAN_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(DPLAN_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()
