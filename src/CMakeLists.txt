@@ -1,0 +1,56 @@
+# One library per module; dependencies point one way (see ../shared/STYLE.md):
+# core <- geometry <- scenario <- io <- apps.
+
+dplan_library(dplan_core
+  SOURCES core/progress.cpp core/runtime_info.cpp core/atomic_file.cpp
+  PUBLIC_DEPS fmt::fmt spdlog::spdlog Threads::Threads ${CMAKE_DL_LIBS})
+
+dplan_library(dplan_geometry
+  SOURCES geometry/polyline.cpp geometry/polygon.cpp geometry/box.cpp geometry/prepared_polygon.cpp
+  PUBLIC_DEPS dplan_core
+  PRIVATE_DEPS Boost::headers)
+
+# Generated protobuf code for the store payload (dplan.store.v1.Scenario); no project warnings.
+set(DPLAN_PROTO_OUT ${PROJECT_BINARY_DIR}/generated/dplan)
+add_custom_command(
+  OUTPUT ${DPLAN_PROTO_OUT}/scenario.pb.cc ${DPLAN_PROTO_OUT}/scenario.pb.h
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${PROJECT_BINARY_DIR}/generated
+  COMMAND protobuf::protoc --cpp_out=${PROJECT_BINARY_DIR}/generated
+          -I${PROJECT_SOURCE_DIR}/proto ${PROJECT_SOURCE_DIR}/proto/dplan/scenario.proto
+  DEPENDS ${PROJECT_SOURCE_DIR}/proto/dplan/scenario.proto protobuf::protoc
+  COMMENT "protoc dplan/scenario.proto")
+add_library(dplan_proto STATIC ${DPLAN_PROTO_OUT}/scenario.pb.cc)
+target_include_directories(dplan_proto PUBLIC ${PROJECT_BINARY_DIR}/generated)
+target_link_libraries(dplan_proto PUBLIC protobuf::libprotobuf)
+
+
+dplan_library(dplan_scenario
+  SOURCES scenario/agents.cpp scenario/map_elements.cpp scenario/map.cpp scenario/scenario.cpp
+          scenario/codec.cpp scenario/store.cpp scenario/route_inference.cpp
+  PUBLIC_DEPS dplan_geometry
+  PRIVATE_DEPS Boost::headers dplan_proto SQLite::SQLite3 ZLIB::ZLIB OpenSSL::Crypto)
+
+dplan_library(dplan_io
+  SOURCES io/json_reader.cpp io/lane_inference.cpp io/ego_kinematics.cpp io/womd_importer.cpp
+          io/scenarionet_importer.cpp io/nuplan_importer.cpp io/importer.cpp
+  PUBLIC_DEPS dplan_scenario
+  PRIVATE_DEPS Boost::headers nlohmann_json::nlohmann_json GDAL::GDAL SQLite::SQLite3 OpenSSL::Crypto)
+
+
+dplan_library(dplan_sim
+  SOURCES sim/ego_state.cpp sim/controller.cpp sim/observation.cpp sim/idm_agents.cpp
+          sim/path_geometry.cpp sim/planner.cpp sim/simulator.cpp
+  PUBLIC_DEPS dplan_scenario
+  PRIVATE_DEPS Eigen3::Eigen Boost::headers)
+
+dplan_library(dplan_planners
+  SOURCES planners/registry.cpp planners/log_replay_planner.cpp planners/idm_planner.cpp
+  PUBLIC_DEPS dplan_sim
+  PRIVATE_DEPS Boost::headers)
+
+# Modules developed alongside (each folder has its own CMakeLists.txt).
+foreach(module metrics planners/pdm)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
+    add_subdirectory(${module})
+  endif()
+endforeach()
