@@ -1,0 +1,30 @@
+// Subcommand registration for the dplan CLI. Each cmd_<verb>.cpp parses its options into the
+// library's config structs, calls the library and returns an exit code; main.cpp maps
+// exceptions to messages and exit codes (see docs/errors.md).
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <functional>
+
+namespace dplan::cli {
+
+/// Exit codes shared by every subcommand.
+enum ExitCode : int {
+  kOk = 0,
+  kFailure = 1,    ///< the work ran and failed (e.g. a test or a scenario)
+  kBadInput = 2,   ///< bad data or configuration (a DataError)
+  kUsage = 64,     ///< command-line misuse
+  kInternal = 70,  ///< a bug: an unexpected exception
+};
+
+/// The action a subcommand runs once its options are parsed.
+using Action = std::function<int()>;
+
+void register_info(CLI::App& app, Action& action);
+void register_import(CLI::App& app, Action& action);
+void register_simulate(CLI::App& app, Action& action);
+
+/// Printed by `dplan --version`.
+std::string version_text();
+
+}  // namespace dplan::cli

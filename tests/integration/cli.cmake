@@ -1,0 +1,2 @@
+dplan_add_test(cli_test SOURCES integration/cli_test.cpp LIBS dplan_scenario LABELS integration)
+add_dependencies(cli_test dplan)
