@@ -1,0 +1,26 @@
+// Planners by name, for the CLI and the benchmarks.
+//
+//   auto planner = planners::make_planner("pdm-closed", {});
+//   sim::SimulationHistory h = sim::simulate(scenario, *planner, config);
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "dplan/sim/planner.hpp"
+
+namespace dplan::planners {
+
+struct PlannerOptions {
+  std::string checkpoint;  ///< learned planners: the weights (empty: the shipped model)
+  std::string device = "cpu";
+  int threads = 1;
+};
+
+/// "log-replay", "constant-velocity", "idm", "pdm-closed" (and the learned planners once
+/// built). Throws dplan::ConfigError for an unknown name, listing the known ones.
+std::unique_ptr<sim::Planner> make_planner(const std::string& name, const PlannerOptions& options);
+std::vector<std::string> planner_names();
+
+}  // namespace dplan::planners
