@@ -93,16 +93,20 @@ struct PolygonLayer {
   double distance(const Vec2& p) const {
     if (tree.empty()) return std::numeric_limits<double>::infinity();
     const BPoint bp = to_boost(p);
-    double best = std::numeric_limits<double>::infinity();
-    // Candidates in order of box distance; stop once the box distance exceeds the best found.
-    for (auto it = tree.qbegin(bgi::nearest(bp, static_cast<unsigned>(tree.size())));
-         it != tree.qend(); ++it) {
-      const double box_d = bg::distance(bp, it->first);
-      if (box_d > best) break;
-      best = std::min(best, static_cast<double>(bg::distance(bp, polygons[it->second])));
-      if (best == 0.0) break;
+    // Nearest boxes in growing batches: once the farthest box of a batch is farther than the
+    // best exact distance found, no other polygon can be closer.
+    for (std::size_t k = 8;; k *= 4) {
+      double best = std::numeric_limits<double>::infinity();
+      double farthest_box = 0.0;
+      std::size_t seen = 0;
+      for (auto it = tree.qbegin(bgi::nearest(bp, static_cast<unsigned>(k))); it != tree.qend();
+           ++it) {
+        ++seen;
+        farthest_box = std::max(farthest_box, static_cast<double>(bg::distance(bp, it->first)));
+        best = std::min(best, static_cast<double>(bg::distance(bp, polygons[it->second])));
+      }
+      if (best == 0.0 || seen < k || farthest_box >= best) return best;
     }
-    return best;
   }
 };
 
@@ -112,6 +116,7 @@ struct Map::Impl {
   MapData data;
   std::size_t dangling = 0;
   std::vector<const Lane*> all_lanes;  // lanes then connectors
+  std::size_t lanes_without_polygon = 0;
   std::unordered_map<ElementId, const Lane*> lane_by_id;
   std::unordered_map<ElementId, const Roadblock*> roadblock_by_id;
   std::unordered_map<ElementId, const StopLine*> stop_line_by_id;
@@ -209,6 +214,7 @@ Map::Map(MapData data) {
 
   for (const Lane& l : d.lanes) impl->all_lanes.push_back(&l);
   for (const Lane& l : d.lane_connectors) impl->all_lanes.push_back(&l);
+  for (const Lane* l : impl->all_lanes) impl->lanes_without_polygon += l->polygon.empty() ? 1 : 0;
 
   build_polygon_layer(impl->layers[static_cast<std::size_t>(Layer::kLane)], d.lanes);
   build_polygon_layer(impl->layers[static_cast<std::size_t>(Layer::kLaneConnector)],
@@ -312,7 +318,8 @@ std::vector<ElementId> Map::elements_within(const Vec2& p, double radius_m, Laye
   std::vector<ElementId> out;
   const PolygonLayer& pl = impl_->layer(layer);
   pl.for_each_within(p, radius_m, [&](std::size_t i) { out.push_back(pl.ids[i]); });
-  if (layer == Layer::kLane || layer == Layer::kLaneConnector) {
+  if ((layer == Layer::kLane || layer == Layer::kLaneConnector) &&
+      impl_->lanes_without_polygon > 0) {
     // Lanes without a polygon are found through their centerline.
     const bool want_connector = layer == Layer::kLaneConnector;
     for (const LaneMatch& m : lanes_near(p, radius_m, true)) {
@@ -372,20 +379,23 @@ std::optional<LaneMatch> Map::nearest_lane(const Vec2& p, double max_distance_m,
                                            bool include_connectors) const {
   if (impl_->segments.empty()) return std::nullopt;
   const BPoint bp = to_boost(p);
-  std::optional<LaneMatch> best;
-  // Segments come in increasing distance; the first acceptable one is the answer.
-  for (auto it =
-           impl_->segments.qbegin(bgi::nearest(bp, static_cast<unsigned>(impl_->segments.size())));
-       it != impl_->segments.qend(); ++it) {
-    const double d = bg::distance(bp, it->first);
-    if (d > max_distance_m) break;
-    const Lane* lane = impl_->all_lanes[it->second.lane];
-    if (!include_connectors && lane->is_connector) continue;
-    const auto proj = lane->centerline.project(p, it->second.segment, it->second.segment + 1);
-    best = LaneMatch{lane, proj.distance, proj.s, proj.lateral};
-    break;
+  // The R-tree returns segments by exact distance; ask for a few and widen the batch only when
+  // all of them are connectors the caller does not want.
+  for (std::size_t k = include_connectors ? 1 : 16;; k *= 4) {
+    std::size_t seen = 0;
+    for (auto it = impl_->segments.qbegin(bgi::nearest(bp, static_cast<unsigned>(k)));
+         it != impl_->segments.qend(); ++it) {
+      ++seen;
+      const double d = bg::distance(bp, it->first);
+      if (d > max_distance_m) return std::nullopt;
+      const Lane* lane = impl_->all_lanes[it->second.lane];
+      if (!include_connectors && lane->is_connector) continue;
+      // Ties at equal distance: the iteration order is by distance, so the first is nearest.
+      const auto proj = lane->centerline.project(p, it->second.segment, it->second.segment + 1);
+      return LaneMatch{lane, proj.distance, proj.s, proj.lateral};
+    }
+    if (seen < k) return std::nullopt;
   }
-  return best;
 }
 
 }  // namespace dplan::scenario
