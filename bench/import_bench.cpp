@@ -59,8 +59,7 @@ void BM_StoreWriteWomd(benchmark::State& state) {
   for (auto _ : state) {
     std::filesystem::remove(path);
     auto store = scenario::ScenarioStore::open(path, scenario::ScenarioStore::Mode::kReadWrite);
-    store.set_codec(state.range(0) != 0 ? scenario::Codec::kProtobufZlib
-                                        : scenario::Codec::kProtobuf);
+    store.set_codec(static_cast<scenario::Codec>(state.range(0)));
     auto tx = store.begin();
     for (const auto& s : scenes) tx.put(s);
     tx.commit();
@@ -109,7 +108,8 @@ void BM_StoreLoadWomd(benchmark::State& state) {
 
 BENCHMARK(BM_ImportWomd)->Unit(benchmark::kMillisecond)->MinTime(3.0);
 BENCHMARK(BM_ImportScenarioNet)->Unit(benchmark::kMillisecond)->MinTime(3.0);
-BENCHMARK(BM_StoreWriteWomd)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->MinTime(3.0);
+// Arg: 0 protobuf, 1 protobuf+zlib, 2 protobuf+zstd.
+BENCHMARK(BM_StoreWriteWomd)->Arg(0)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->MinTime(3.0);
 BENCHMARK(BM_StoreLoadWomd)->Unit(benchmark::kMillisecond)->MinTime(3.0);
 
 }  // namespace

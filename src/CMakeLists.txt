@@ -28,7 +28,7 @@ dplan_library(dplan_scenario
   SOURCES scenario/agents.cpp scenario/map_elements.cpp scenario/map.cpp scenario/scenario.cpp
           scenario/codec.cpp scenario/store.cpp scenario/route_inference.cpp
   PUBLIC_DEPS dplan_geometry
-  PRIVATE_DEPS Boost::headers dplan_proto SQLite::SQLite3 ZLIB::ZLIB OpenSSL::Crypto)
+  PRIVATE_DEPS Boost::headers dplan_proto SQLite::SQLite3 ZLIB::ZLIB zstd::libzstd_shared OpenSSL::Crypto)
 
 dplan_library(dplan_io
   SOURCES io/json_reader.cpp io/lane_inference.cpp io/ego_kinematics.cpp io/womd_importer.cpp

@@ -2,6 +2,7 @@
 
 #include <openssl/evp.h>
 #include <zlib.h>
+#include <zstd.h>
 
 #include <cmath>
 #include <limits>
@@ -22,6 +23,8 @@ const char* to_string(Codec c) {
       return "protobuf";
     case Codec::kProtobufZlib:
       return "protobuf+zlib";
+    case Codec::kProtobufZstd:
+      return "protobuf+zstd";
   }
   return "?";
 }
@@ -29,6 +32,7 @@ const char* to_string(Codec c) {
 Codec parse_codec(const std::string& name, const std::string& origin) {
   if (name == "protobuf") return Codec::kProtobuf;
   if (name == "protobuf+zlib") return Codec::kProtobufZlib;
+  if (name == "protobuf+zstd") return Codec::kProtobufZstd;
   throw DataError(origin, "codec", "unknown payload codec '" + name + "'");
 }
 
@@ -421,7 +425,44 @@ std::string zlib_decompress(std::string_view in, const std::string& origin) {
   return out;
 }
 
+std::string zstd_compress(const std::string& in) {
+  std::string out(ZSTD_compressBound(in.size()), '\0');
+  const std::size_t n = ZSTD_compress(out.data(), out.size(), in.data(), in.size(), 1);
+  if (ZSTD_isError(n) != 0)
+    throw Error(std::string("zstd compression failed: ") + ZSTD_getErrorName(n));
+  out.resize(n);
+  return out;
+}
+
+std::string zstd_decompress(std::string_view in, const std::string& origin) {
+  const unsigned long long size = ZSTD_getFrameContentSize(in.data(), in.size());
+  if (size == ZSTD_CONTENTSIZE_ERROR || size == ZSTD_CONTENTSIZE_UNKNOWN) {
+    throw DataError(origin, "payload", "not a zstd frame with a known size");
+  }
+  if (size > kMaxPayloadBytes) throw DataError(origin, "payload", "implausible uncompressed size");
+  std::string out(static_cast<std::size_t>(size), '\0');
+  const std::size_t n = ZSTD_decompress(out.data(), out.size(), in.data(), in.size());
+  if (ZSTD_isError(n) != 0 || n != size) {
+    throw DataError(origin, "payload",
+                    std::string("corrupt zstd payload: ") +
+                        (ZSTD_isError(n) != 0 ? ZSTD_getErrorName(n) : "size mismatch"));
+  }
+  return out;
+}
+
 }  // namespace
+
+std::string compress_payload(std::string protobuf_bytes, Codec codec) {
+  switch (codec) {
+    case Codec::kProtobufZlib:
+      return zlib_compress(protobuf_bytes);
+    case Codec::kProtobufZstd:
+      return zstd_compress(protobuf_bytes);
+    case Codec::kProtobuf:
+      break;
+  }
+  return protobuf_bytes;
+}
 
 std::string encode_scenario(const Scenario& sc, Codec codec) {
   pb::Scenario msg;
@@ -460,13 +501,16 @@ std::string encode_scenario(const Scenario& sc, Codec codec) {
   std::string bytes;
   if (!msg.SerializeToString(&bytes))
     throw Error("scenario '" + sc.id + "': protobuf serialization failed");
-  return codec == Codec::kProtobufZlib ? zlib_compress(bytes) : bytes;
+  return compress_payload(std::move(bytes), codec);
 }
 
 Scenario decode_scenario(std::string_view bytes, Codec codec, const std::string& origin) {
   std::string inflated;
   if (codec == Codec::kProtobufZlib) {
     inflated = zlib_decompress(bytes, origin);
+    bytes = inflated;
+  } else if (codec == Codec::kProtobufZstd) {
+    inflated = zstd_decompress(bytes, origin);
     bytes = inflated;
   }
   pb::Scenario msg;

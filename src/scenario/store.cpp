@@ -403,8 +403,7 @@ void ScenarioStore::Transaction::put(const Scenario& sc, bool replace) {
   }
   const std::string raw = encode_scenario(sc, Codec::kProtobuf);
   const std::string hash = sha256_hex(raw);
-  const std::string payload =
-      store_->codec_ == Codec::kProtobuf ? raw : encode_scenario(sc, store_->codec_);
+  const std::string payload = compress_payload(raw, store_->codec_);
   Statement ins(
       db,
       "INSERT INTO scenarios(id, source, dataset, split, city, num_steps, dt_s, duration_s, "

@@ -117,7 +117,7 @@ class ScenarioStore {
   /// Starts a write transaction (the store must be open kReadWrite).
   Transaction begin();
 
-  /// Payload codec for new writes (default: protobuf+zlib).
+  /// Payload codec for new writes (default: protobuf+zstd).
   void set_codec(Codec codec) { codec_ = codec; }
 
  private:
@@ -126,7 +126,7 @@ class ScenarioStore {
   std::filesystem::path path_;
   sqlite3* db_ = nullptr;
   Mode mode_ = Mode::kReadOnly;
-  Codec codec_ = Codec::kProtobufZlib;
+  Codec codec_ = Codec::kProtobufZstd;
 };
 
 }  // namespace dplan::scenario

@@ -63,7 +63,7 @@ void expect_same(const Scenario& a, const Scenario& b) {
 
 TEST(Codec, RoundTripBothCodecs) {
   const Scenario sc = test::make_test_scenario();
-  for (Codec codec : {Codec::kProtobuf, Codec::kProtobufZlib}) {
+  for (Codec codec : {Codec::kProtobuf, Codec::kProtobufZlib, Codec::kProtobufZstd}) {
     const std::string bytes = encode_scenario(sc, codec);
     const Scenario back = decode_scenario(bytes, codec, "mem");
     expect_same(sc, back);
@@ -75,12 +75,13 @@ TEST(Codec, RoundTripBothCodecs) {
 TEST(Codec, CodecNames) {
   EXPECT_EQ(parse_codec("protobuf", "x"), Codec::kProtobuf);
   EXPECT_EQ(parse_codec("protobuf+zlib", "x"), Codec::kProtobufZlib);
+  EXPECT_EQ(parse_codec("protobuf+zstd", "x"), Codec::kProtobufZstd);
   EXPECT_THROW(parse_codec("lz4", "x"), DataError);
 }
 
 TEST(Codec, TruncatedAndCorruptInputThrowDataError) {
   const Scenario sc = test::make_test_scenario();
-  for (Codec codec : {Codec::kProtobuf, Codec::kProtobufZlib}) {
+  for (Codec codec : {Codec::kProtobuf, Codec::kProtobufZlib, Codec::kProtobufZstd}) {
     const std::string bytes = encode_scenario(sc, codec);
     for (std::size_t cut : {std::size_t{0}, std::size_t{3}, bytes.size() / 2, bytes.size() - 1}) {
       EXPECT_THROW(decode_scenario(bytes.substr(0, cut), codec, "mem"), DataError) << cut;
