@@ -15,8 +15,23 @@ Polygon corridor_polygon(const Polyline& path, double s0, double s1, double half
                          bool square_caps) {
   if (path.size() < 2 || !(s1 > s0)) return {};
   const Polyline piece = path.slice(s0, s1);
-  auto pts = piece.points();
-  if (pts.size() < 2 || piece.length() <= 0.0) return {};
+  if (piece.size() < 2 || piece.length() <= 0.0) return {};
+  // Dense baselines (0.5 m vertices) make every later intersection and distance test slow; a
+  // 2 cm Douglas-Peucker simplification keeps the corridor within 2 cm of the exact one.
+  std::vector<Vec2> pts;
+  if (piece.size() > 8) {
+    namespace bg = boost::geometry;
+    geometry::detail::BLinestring line;
+    line.reserve(piece.size());
+    for (const Vec2& p : piece.points()) line.push_back(geometry::detail::to_boost(p));
+    geometry::detail::BLinestring simple;
+    bg::simplify(line, simple, 0.02);
+    pts.reserve(simple.size());
+    for (const auto& p : simple) pts.push_back(geometry::detail::from_boost(p));
+  } else {
+    pts = piece.points();
+  }
+  if (pts.size() < 2) return {};
   if (square_caps) {
     pts.front() = pts.front() - (pts[1] - pts[0]).normalized() * half_width;
     const std::size_t k = pts.size() - 1;
