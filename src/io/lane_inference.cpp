@@ -98,6 +98,21 @@ std::vector<double> median5(const std::vector<double>& v) {
   return out;
 }
 
+// Offsets beyond the local radius of curvature on the inside of a bend fold the offset line
+// over itself; keep each inner offset below 90 % of that radius (radius ~ segment length / turn).
+void clamp_inner_offsets(const std::vector<Vec2>& pts, std::vector<double>& left,
+                         std::vector<double>& right) {
+  for (std::size_t i = 1; i + 1 < pts.size(); ++i) {
+    const Vec2 a = pts[i] - pts[i - 1];
+    const Vec2 b = pts[i + 1] - pts[i];
+    const double turn = geometry::angle_diff(b.angle(), a.angle());
+    if (std::abs(turn) < 1e-6) continue;
+    const double radius = 0.5 * (a.norm() + b.norm()) / std::abs(turn);
+    std::vector<double>& inner = turn > 0 ? left : right;
+    inner[i] = std::min(inner[i], 0.9 * radius);
+  }
+}
+
 // The lane area: the polygon between the boundaries, repaired if it self-intersects (tight
 // curves with wide lanes) by uniting per-segment quads.
 Polygon lane_area(const std::vector<Vec2>& left, const std::vector<Vec2>& right) {
@@ -612,11 +627,14 @@ InferredMap infer_map(const RawMap& raw, const LaneInferenceOptions& opt) {
     if (!wider) continue;
     const auto& pts = w.center.points();
     const auto normals = vertex_normals(pts);
+    std::vector<double> reach_l = w.road_l;
+    std::vector<double> reach_r = w.road_r;
+    clamp_inner_offsets(pts, reach_l, reach_r);
     std::vector<Vec2> left(pts.size());
     std::vector<Vec2> right(pts.size());
     for (std::size_t k = 0; k < pts.size(); ++k) {
-      left[k] = pts[k] + normals[k] * w.road_l[k];
-      right[k] = pts[k] - normals[k] * w.road_r[k];
+      left[k] = pts[k] + normals[k] * reach_l[k];
+      right[k] = pts[k] - normals[k] * reach_r[k];
     }
     Polygon surface = lane_area(left, right);
     if (!surface.empty()) {
