@@ -7,3 +7,7 @@ target_compile_definitions(import_bench PRIVATE DPLAN_SHARED_DATA="${DPLAN_SHARE
 add_executable(map_query_bench map_query_bench.cpp)
 target_link_libraries(map_query_bench PRIVATE dplan_io dplan_scenario benchmark::benchmark dplan_warnings)
 target_compile_definitions(map_query_bench PRIVATE DPLAN_SHARED_DATA="${DPLAN_SHARED_DATA}")
+
+add_executable(sim_bench sim_bench.cpp)
+target_link_libraries(sim_bench PRIVATE dplan_io dplan_planners dplan_metrics dplan_sim dplan_warnings)
+target_compile_definitions(sim_bench PRIVATE DPLAN_SHARED_DATA="${DPLAN_SHARED_DATA}")

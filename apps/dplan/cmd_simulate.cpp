@@ -42,6 +42,7 @@ struct SimulateOptions {
   std::string out;
   bool record_plans = false;
   double max_duration_s = 0.0;
+  std::string vehicle = "log";
   bool quiet = false;
 };
 
@@ -164,6 +165,8 @@ int run_simulate(const SimulateOptions& opt) {
   cfg.mode = mode;
   cfg.record_plans = opt.record_plans;
   if (opt.max_duration_s > 0.0) cfg.max_duration_s = opt.max_duration_s;
+  if (opt.vehicle == "pacifica") cfg.vehicle = scenario::VehicleParameters::pacifica();
+  if (opt.vehicle == "delivery") cfg.vehicle = scenario::VehicleParameters::delivery_vehicle();
   cfg.validate();
 
   std::vector<Outcome> outcomes(entries.size());

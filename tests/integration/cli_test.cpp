@@ -24,7 +24,7 @@ TEST(Cli, VersionNamesLibtorchAndBlas) {
 }
 
 TEST(Cli, EverySubcommandHasHelp) {
-  for (const char* sub : {"info", "import"}) {
+  for (const char* sub : {"info", "import", "simulate"}) {
     const auto r = run_command(dplan() + " " + sub + " --help");
     EXPECT_EQ(r.exit_code, 0) << sub << ": " << r.output;
     EXPECT_NE(r.output.find("Usage"), std::string::npos) << sub;
@@ -98,6 +98,82 @@ TEST(Cli, FailedImportLeavesTheStoreUnchanged) {
   test::write_file(dir / "notastore.db", "hello");
   EXPECT_EQ(run_command(dplan() + " info " + (dir / "notastore.db").string()).exit_code, 2);
   EXPECT_EQ(run_command(dplan() + " info " + (dir / "missing.db").string()).exit_code, 2);
+}
+
+// Strips the fields that legitimately differ between runs (timing, paths).
+nlohmann::json comparable(nlohmann::json j) {
+  j.erase("timing");
+  return j;
+}
+
+TEST(Cli, SimulateIsIndependentOfJobsAndReportsFailures) {
+  DPLAN_REQUIRE_SHARED_DATA("womd");
+  TempDir dir;
+  const auto store = (dir / "w.db").string();
+  std::string inputs;
+  for (const char* f : {"womd_2a173b334be3d32c.json", "womd_66fc2466fed9bde6.json",
+                        "womd_b5f53fa2db40a6b4.json", "womd_12cb7f4d3b2daf0c.json"}) {
+    inputs += " " + (shared_dir_ / f).string();
+  }
+  ASSERT_EQ(run_command(dplan() + " import womd" + inputs + " --out " + store + " -q").exit_code,
+            0);
+  for (const char* planner : {"log-replay", "idm"}) {
+    SCOPED_TRACE(planner);
+    const auto one = run_command(dplan() + " simulate --store " + store + " --planner " + planner +
+                                 " --mode reactive -j 1 -q --out " + (dir / "j1").string());
+    ASSERT_EQ(one.exit_code, 0) << one.output;
+    const auto two = run_command(dplan() + " simulate --store " + store + " --planner " + planner +
+                                 " --mode reactive -j 2 -q --out " + (dir / "j2").string());
+    ASSERT_EQ(two.exit_code, 0) << two.output;
+    const auto s1 = nlohmann::json::parse(test::read_file(dir / "j1" / "summary.json"));
+    const auto s2 = nlohmann::json::parse(test::read_file(dir / "j2" / "summary.json"));
+    EXPECT_EQ(comparable(s1), comparable(s2));
+    EXPECT_EQ(test::read_file(dir / "j1" / "scenarios" / "2a173b334be3d32c.json"),
+              test::read_file(dir / "j2" / "scenarios" / "2a173b334be3d32c.json"));
+    EXPECT_EQ(s1["planner"], planner);
+    EXPECT_EQ(s1["mode"], "reactive");
+    EXPECT_EQ(s1["num_scenarios"], 3);
+    // The 11-step scene (history only) cannot be simulated: reported, and the run goes on.
+    ASSERT_EQ(s1["failed"].size(), 1U);
+    EXPECT_EQ(s1["failed"][0]["id"], "66fc2466fed9bde6");
+    EXPECT_NE(s1["failed"][0]["reason"].get<std::string>().find("too short"), std::string::npos);
+    for (const auto& row : s1["per_scenario"]) {
+      EXPECT_EQ(row["metrics"].size(), 8U);
+      EXPECT_GE(row["score"].get<double>(), 0.0);
+      EXPECT_LE(row["score"].get<double>(), 1.0);
+    }
+    const auto sc =
+        nlohmann::json::parse(test::read_file(dir / "j1" / "scenarios" / "b5f53fa2db40a6b4.json"));
+    EXPECT_EQ(sc["ego"].size(), 80U);  // 81 iterations of the 8 s future: 80 history samples
+  }
+  // The expert replayed against the log scores high; against IDM agents it may rear-end them
+  // (nuPlan's log replay: about 94 non-reactive, 80 reactive on Val14).
+  ASSERT_EQ(run_command(dplan() + " simulate --store " + store + " --planner log-replay -q --out " +
+                        (dir / "nr").string())
+                .exit_code,
+            0);
+  EXPECT_GT(
+      nlohmann::json::parse(test::read_file(dir / "nr" / "summary.json"))["score"].get<double>(),
+      90.0);
+  // --record-plans adds the plans and open-loop errors; a bad planner name is a usage error.
+  const auto rec = run_command(
+      dplan() + " simulate --store " + store +
+      " --planner constant-velocity --record-plans --scenarios 2a173b334be3d32c -q --out " +
+      (dir / "rec").string());
+  ASSERT_EQ(rec.exit_code, 0) << rec.output;
+  const auto sc =
+      nlohmann::json::parse(test::read_file(dir / "rec" / "scenarios" / "2a173b334be3d32c.json"));
+  EXPECT_EQ(sc["plans"].size(), sc["ego"].size());
+  const auto summary = nlohmann::json::parse(test::read_file(dir / "rec" / "summary.json"));
+  EXPECT_TRUE(summary["per_scenario"][0]["open_loop"].contains("ego_ade_1s"));
+  EXPECT_NE(run_command(dplan() + " simulate --store " + store + " --planner nope --out " +
+                        (dir / "x").string())
+                .exit_code,
+            0);
+  EXPECT_EQ(run_command(dplan() + " simulate --store " + store +
+                        " --planner idm --scenarios missing --out " + (dir / "x").string())
+                .exit_code,
+            2);
 }
 
 }  // namespace
