@@ -31,7 +31,7 @@ dplan_library(dplan_scenario
   PRIVATE_DEPS Boost::headers dplan_proto SQLite::SQLite3 ZLIB::ZLIB zstd::libzstd_shared OpenSSL::Crypto)
 
 dplan_library(dplan_io
-  SOURCES io/json_reader.cpp io/lane_inference.cpp io/ego_kinematics.cpp io/womd_importer.cpp
+  SOURCES io/json_reader.cpp io/lane_inference.cpp io/ego_kinematics.cpp io/scene_assembly.cpp io/womd_importer.cpp
           io/scenarionet_importer.cpp io/nuplan_importer.cpp io/importer.cpp
   PUBLIC_DEPS dplan_scenario
   PRIVATE_DEPS Boost::headers nlohmann_json::nlohmann_json GDAL::GDAL SQLite::SQLite3 OpenSSL::Crypto)

@@ -27,6 +27,7 @@
 #include "io/ego_kinematics.hpp"
 #include "io/json_reader.hpp"
 #include "io/lane_inference.hpp"
+#include "io/scene_assembly.hpp"
 
 namespace dplan::io {
 
@@ -621,11 +622,7 @@ std::vector<Scenario> ScenarioNetImporter::import_file_impl(const std::filesyste
   }
 
   // ---- traffic lights (lane id -> states) ----
-  struct Signal {
-    std::string lane;
-    std::vector<scenario::TrafficLightState> states;
-  };
-  std::vector<Signal> signals;
+  std::vector<RawSignal> signals;
   if (auto dms = root.find("dynamic_map_states"); dms && !dms->is_null()) {
     dms->for_each_member([&](const std::string& key, const JsonRef& v) {
       if (auto type = v.find("type"); type && type->string() != "TRAFFIC_LIGHT") {
@@ -634,8 +631,8 @@ std::vector<Scenario> ScenarioNetImporter::import_file_impl(const std::filesyste
         return;
       }
       const JsonRef states = steps_array(v["state"], "object_state", steps);
-      Signal s{key, std::vector<scenario::TrafficLightState>(
-                        steps, scenario::TrafficLightState::kUnknown)};
+      RawSignal s{key, std::vector<scenario::TrafficLightState>(
+                           steps, scenario::TrafficLightState::kUnknown)};
       if (auto lane = v.find("lane"); lane && !lane->is_null()) s.lane = lane->id_string();
       for (std::size_t t = 0; t < steps; ++t) {
         s.states[t] = signal_state(states.raw()[t], file,
@@ -648,41 +645,11 @@ std::vector<Scenario> ScenarioNetImporter::import_file_impl(const std::filesyste
 
   LaneInferenceOptions lopt;
   lopt.default_lane_width_m = options_.default_lane_width_m;
-  InferredMap inferred = infer_map(raw, lopt);
-  for (const auto& [lane, why] : inferred.dropped_lanes) {
-    report.skip(file, sc.id, "lane " + lane + ": " + why);
-  }
   if (speed_bumps > 0) {
     sc.notes.push_back(fmt::format("map: {} speed bumps not imported", speed_bumps));
     report.skip(file, sc.id, fmt::format("{} speed bumps (no such map layer)", speed_bumps));
   }
-  sc.map = scenario::Map(std::move(inferred.data));
-  for (Signal& s : signals) {
-    auto it = inferred.lane_ids.find(s.lane);
-    if (it == inferred.lane_ids.end()) {
-      report.skip(file, sc.id, "traffic light on lane " + s.lane + ": the lane is not in the map");
-      continue;
-    }
-    sc.traffic_lights.push_back({it->second, std::move(s.states)});
-  }
-  std::sort(sc.traffic_lights.begin(), sc.traffic_lights.end(),
-            [](const auto& a, const auto& b) { return a.lane_connector_id < b.lane_connector_id; });
-
-  // ---- route and goal ----
-  scenario::RouteInferenceOptions ropt;
-  const auto route = scenario::infer_route(sc.map, sc.ego, ropt);
-  sc.route = route.route;
-  sc.notes.push_back(
-      fmt::format("route: inferred from the ego's motion (on a route lane at {} of {} valid steps)",
-                  route.matched_steps, route.valid_steps));
-  for (const auto& n : route.notes) sc.notes.push_back(n);
-  for (std::size_t t = steps; t-- > 0;) {
-    if (sc.ego.states[t].valid) {
-      sc.mission_goal = sc.ego.states[t].rear_axle();
-      sc.notes.push_back("mission goal: the ego's last valid rear-axle pose");
-      break;
-    }
-  }
+  attach_inferred_map(sc, raw, std::move(signals), lopt, report, file);
   return {std::move(sc)};
 }
 

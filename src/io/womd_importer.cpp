@@ -11,6 +11,7 @@
 #include "io/ego_kinematics.hpp"
 #include "io/json_reader.hpp"
 #include "io/lane_inference.hpp"
+#include "io/scene_assembly.hpp"
 
 namespace dplan::io {
 
@@ -373,11 +374,7 @@ std::vector<Scenario> WomdImporter::import_file_impl(const std::filesystem::path
   }
 
   // ---- traffic lights (lane id -> states) ----
-  struct Signal {
-    std::string lane;
-    std::vector<scenario::TrafficLightState> states;
-  };
-  std::vector<Signal> signals;
+  std::vector<RawSignal> signals;
   if (auto tl = root.find("tl_states")) {
     if (!tl->is_object()) tl->fail("expected an object keyed by lane id");
     tl->for_each_member([&](const std::string& lane, const JsonRef& v) {
@@ -387,8 +384,8 @@ std::vector<Scenario> WomdImporter::import_file_impl(const std::filesystem::path
         state.fail(
             fmt::format("has {} entries but time_index has {}", state.size(), time_index.size()));
       }
-      Signal s{lane, std::vector<scenario::TrafficLightState>(
-                         steps, scenario::TrafficLightState::kUnknown)};
+      RawSignal s{lane, std::vector<scenario::TrafficLightState>(
+                            steps, scenario::TrafficLightState::kUnknown)};
       for (std::size_t k = 0; k < state.size(); ++k) {
         const std::int64_t t = time_index[k].integer();
         if (t < 0 || static_cast<std::size_t>(t) >= steps) {
@@ -403,35 +400,11 @@ std::vector<Scenario> WomdImporter::import_file_impl(const std::filesystem::path
 
   LaneInferenceOptions lopt;
   lopt.default_lane_width_m = options_.default_lane_width_m;
-  InferredMap inferred = infer_map(raw, lopt);
-  for (const auto& [lane, why] : inferred.dropped_lanes) {
-    report.skip(file, sc.id, "lane " + lane + ": " + why);
-  }
-  if (speed_bumps > 0)
+  if (speed_bumps > 0) {
     sc.notes.push_back(fmt::format("map: {} speed bumps not imported", speed_bumps));
-  sc.map = scenario::Map(std::move(inferred.data));
-  for (Signal& s : signals) {
-    auto it = inferred.lane_ids.find(s.lane);
-    if (it == inferred.lane_ids.end()) {
-      report.skip(file, sc.id, "traffic light on lane " + s.lane + ": the lane is not in the map");
-      continue;
-    }
-    sc.traffic_lights.push_back({it->second, std::move(s.states)});
+    report.skip(file, sc.id, fmt::format("{} speed bumps (no such map layer)", speed_bumps));
   }
-  std::sort(sc.traffic_lights.begin(), sc.traffic_lights.end(),
-            [](const auto& a, const auto& b) { return a.lane_connector_id < b.lane_connector_id; });
-
-  // ---- route and goal ----
-  scenario::RouteInferenceOptions ropt;
-  const auto route = scenario::infer_route(sc.map, sc.ego, ropt);
-  sc.route = route.route;
-  for (const auto& n : route.notes) sc.notes.push_back(n);
-  for (std::size_t t = steps; t-- > 0;) {
-    if (sc.ego.states[t].valid) {
-      sc.mission_goal = sc.ego.states[t].rear_axle();
-      break;
-    }
-  }
+  attach_inferred_map(sc, raw, std::move(signals), lopt, report, file);
   return {std::move(sc)};
 }
 
