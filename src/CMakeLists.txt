@@ -49,7 +49,7 @@ dplan_library(dplan_planners
   PRIVATE_DEPS Boost::headers)
 
 # Modules developed alongside (each folder has its own CMakeLists.txt).
-foreach(module metrics planners/pdm)
+foreach(module metrics planners/pdm features model diffusion world train guidance viz)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
     add_subdirectory(${module})
   endif()

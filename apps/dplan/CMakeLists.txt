@@ -1,5 +1,14 @@
-add_executable(dplan main.cpp version.cpp cmd_info.cpp cmd_import.cpp cmd_simulate.cpp)
-target_link_libraries(dplan PRIVATE dplan_io dplan_planners dplan_metrics dplan_sim dplan_scenario dplan_core torch CLI11::CLI11
-                      nlohmann_json::nlohmann_json spdlog::spdlog dplan_warnings dplan_sanitizers)
+# The dplan CLI: main.cpp plus one cmd_<verb>.cpp per subcommand, each registering itself.
+file(GLOB DPLAN_COMMAND_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cmd_*.cpp)
+add_executable(dplan main.cpp commands.cpp version.cpp ${DPLAN_COMMAND_SOURCES})
+target_link_libraries(dplan PRIVATE dplan_io dplan_planners dplan_metrics dplan_sim dplan_scenario dplan_core
+                      torch CLI11::CLI11 nlohmann_json::nlohmann_json spdlog::spdlog dplan_warnings
+                      dplan_sanitizers)
+# Modules that add subcommands link themselves in here (see src/*/CMakeLists.txt).
+foreach(lib dplan_features dplan_model dplan_diffusion dplan_world dplan_train dplan_guidance dplan_viz)
+  if(TARGET ${lib})
+    target_link_libraries(dplan PRIVATE ${lib})
+  endif()
+endforeach()
 target_include_directories(dplan PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 set_target_properties(dplan PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)

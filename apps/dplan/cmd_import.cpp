@@ -200,6 +200,8 @@ int run_import(ImportCliOptions opt) {
 
 }  // namespace
 
+namespace {
+
 void register_import(CLI::App& app, Action& action) {
   auto opt = std::make_shared<ImportCliOptions>();
   auto* cmd = app.add_subcommand(
@@ -231,5 +233,9 @@ void register_import(CLI::App& app, Action& action) {
   cmd->add_flag("-q,--quiet", opt->quiet, "No progress or summary");
   cmd->callback([opt, &action] { action = [opt] { return run_import(*opt); }; });
 }
+
+const CommandRegistrar kRegisterImport(20, register_import);
+
+}  // namespace
 
 }  // namespace dplan::cli

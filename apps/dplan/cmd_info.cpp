@@ -92,6 +92,8 @@ int run_info(const InfoOptions& opt) {
 
 }  // namespace
 
+namespace {
+
 void register_info(CLI::App& app, Action& action) {
   auto opt = std::make_shared<InfoOptions>();
   auto* cmd = app.add_subcommand("info",
@@ -104,5 +106,9 @@ void register_info(CLI::App& app, Action& action) {
   cmd->add_flag("--list", opt->list, "Also list every scenario (text output)");
   cmd->callback([opt, &action] { action = [opt] { return run_info(*opt); }; });
 }
+
+const CommandRegistrar kRegisterInfo(10, register_info);
+
+}  // namespace
 
 }  // namespace dplan::cli

@@ -303,6 +303,8 @@ int run_simulate(const SimulateOptions& opt) {
 
 }  // namespace
 
+namespace {
+
 void register_simulate(CLI::App& app, Action& action) {
   auto opt = std::make_shared<SimulateOptions>();
   auto* cmd = app.add_subcommand("simulate", "Closed-loop simulation with nuPlan's metrics (CLS)");
@@ -330,5 +332,9 @@ void register_simulate(CLI::App& app, Action& action) {
   cmd->add_flag("-q,--quiet", opt->quiet, "No progress or summary");
   cmd->callback([opt, &action] { action = [opt] { return run_simulate(*opt); }; });
 }
+
+const CommandRegistrar kRegisterSimulate(40, register_simulate);
+
+}  // namespace
 
 }  // namespace dplan::cli

@@ -20,9 +20,19 @@ enum ExitCode : int {
 /// The action a subcommand runs once its options are parsed.
 using Action = std::function<int()>;
 
-void register_info(CLI::App& app, Action& action);
-void register_import(CLI::App& app, Action& action);
-void register_simulate(CLI::App& app, Action& action);
+/// Adds a subcommand to `app`; its callback stores what to run in `action`.
+using RegisterFn = void (*)(CLI::App& app, Action& action);
+
+/// Each cmd_<verb>.cpp registers itself with a file-scope registrar, so adding a subcommand
+/// touches no shared file:
+///   const CommandRegistrar kRegisterInfo(10, register_info);
+/// `order` sorts the subcommands in --help.
+struct CommandRegistrar {
+  CommandRegistrar(int order, RegisterFn fn);
+};
+
+/// Registers every subcommand in order.
+void register_all_commands(CLI::App& app, Action& action);
 
 /// Printed by `dplan --version`.
 std::string version_text();

@@ -22,9 +22,7 @@ int main(int argc, char** argv) {
   bool verbose = false;
   app.add_flag("-v,--verbose", verbose, "Debug logging");
   Action action;
-  register_info(app, action);
-  register_import(app, action);
-  register_simulate(app, action);
+  register_all_commands(app, action);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -1,0 +1,26 @@
+#include <algorithm>
+#include <utility>
+#include <vector>
+
+#include "commands.hpp"
+
+namespace dplan::cli {
+
+namespace {
+
+std::vector<std::pair<int, RegisterFn>>& registry() {
+  static std::vector<std::pair<int, RegisterFn>> r;
+  return r;
+}
+
+}  // namespace
+
+CommandRegistrar::CommandRegistrar(int order, RegisterFn fn) { registry().emplace_back(order, fn); }
+
+void register_all_commands(CLI::App& app, Action& action) {
+  auto r = registry();
+  std::stable_sort(r.begin(), r.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+  for (const auto& [order, fn] : r) fn(app, action);
+}
+
+}  // namespace dplan::cli
