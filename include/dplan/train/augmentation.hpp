@@ -1,0 +1,52 @@
+// The official training augmentation (spec/official_model.md section 5, StatePerturbation):
+// about half of the samples that move at least 2 m/s get their current ego state perturbed
+// (lateral offset, heading, speed, acceleration, yaw rate), their first 2 s of future replaced by
+// a quintic that reconnects to the log at 2.1 s, and every sample is re-centred into its
+// (possibly perturbed) ego frame.
+//
+//   TensorMap batch = collate(samples);                // raw features, metres, ego frame
+//   augment_and_recenter(batch, AugmentationConfig{}, generator);
+#pragma once
+
+#include <torch/types.h>
+
+#include <array>
+#include <map>
+#include <string>
+
+namespace dplan::train {
+
+/// A batch of raw (un-normalised) features under the official keys, leading dimension B:
+/// ego_current_state [B,10], ego_agent_future [B,80,3], neighbor_agents_past [B,32,21,11],
+/// neighbor_agents_future [B,32,80,3], static_objects [B,5,10], lanes [B,70,20,12],
+/// route_lanes [B,25,20,12], and the speed-limit tensors (untouched here).
+using TensorMap = std::map<std::string, torch::Tensor>;
+
+struct AugmentationConfig {
+  bool enabled = true;  ///< false: re-centring only (the paper's "w/o augmentation")
+  bool interpolate =
+      true;  ///< false: keep the logged future after perturbing ("w/o interpolation")
+  double probability = 0.5;    ///< a sample is perturbed when rand >= probability (official)
+  double min_speed_mps = 2.0;  ///< ... and |vx| >= this
+  /// Uniform noise bounds on [x, y, yaw, vx, vy, ax, ay, steering, yaw_rate].
+  std::array<double, 9> low{0.0, -0.75, -0.35, -1.0, -0.5, -0.2, -0.1, 0.0, 0.0};
+  std::array<double, 9> high{0.0, 0.75, 0.35, 1.0, 0.5, 0.2, 0.1, 0.0, 0.0};
+  double yaw_rate_clip = 0.85;  ///< rad/s, after the noise
+  double wheelbase_m = 3.089;   ///< Pacifica, for the recomputed steering angle
+  void validate() const;
+};
+
+/// In place. `generator` supplies every random number (CPU generator; the batch may live on any
+/// device). Returns the per-sample mask of perturbed samples [B] (bool).
+torch::Tensor augment_and_recenter(TensorMap& batch, const AugmentationConfig& config,
+                                   torch::Generator& generator);
+
+/// The quintic reconnection alone: future [B,80,3] rebuilt for t = 0.1..2.0 s from the current
+/// state [B,10] (x, y, cos, sin, vx, vy, ax, ay, steering, yaw_rate) to the logged pose at 2.1 s.
+torch::Tensor quintic_reconnection(const torch::Tensor& current_state, const torch::Tensor& future);
+
+/// Re-centring alone: every tensor into the frame of ego_current_state (x, y, cos, sin), rows that
+/// were all zero staying zero.
+void recenter(TensorMap& batch);
+
+}  // namespace dplan::train

@@ -1,0 +1,2 @@
+dplan_add_test(train_test SOURCES unit/train/augmentation_test.cpp LIBS dplan_train)
+target_precompile_headers(train_test PRIVATE <torch/torch.h>)
