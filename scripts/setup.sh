@@ -11,7 +11,7 @@ PACKAGES=(
   libsqlite3-dev sqlite3 nlohmann-json3-dev libcli11-dev libspdlog-dev libfmt-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libboost-dev libgdal-dev libproj-dev libgeos-dev libeigen3-dev
-  libprotobuf-dev protobuf-compiler zlib1g-dev libssl-dev libzip-dev
+  libprotobuf-dev protobuf-compiler zlib1g-dev libzstd-dev libssl-dev libzip-dev zipcmp zipmerge ziptool libgloo-dev
   libcairo2-dev libgif-dev
   clang clang-format clang-tidy libclang-rt-14-dev
 )

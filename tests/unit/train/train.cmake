@@ -1,2 +1,3 @@
-dplan_add_test(train_test SOURCES unit/train/augmentation_test.cpp LIBS dplan_train)
+dplan_add_test(train_test SOURCES unit/train/augmentation_test.cpp unit/train/distributed_test.cpp
+               unit/train/schedule_test.cpp LIBS dplan_train)
 target_precompile_headers(train_test PRIVATE <torch/torch.h>)
