@@ -250,6 +250,7 @@ void SimulationConfig::validate() const {
   require(warmup_s >= 0.0, "sim.warmup_s", "must be >= 0");
   require(record_s > 0.0, "sim.record_s", "must be > 0");
   require(lane_change_duration_s > 0.0, "sim.lane_change_duration_s", "must be > 0");
+  require(turn_lateral_accel_mps2 > 0.0, "sim.turn_lateral_accel_mps2", "must be > 0");
 }
 
 void CutConfig::validate() const {
@@ -262,6 +263,9 @@ void CutConfig::validate() const {
   require(min_train_window_s > history_s + future_s && min_train_window_s <= train_window_s,
           "cut.min_train_window_s", "must be in (history + future, train_window_s]");
   require(object_radius_m > 0.0 && map_radius_m > 0.0, "cut.*radius_m", "must be > 0");
+  require(max_off_road_m >= 0.0, "cut.max_off_road_m", "must be >= 0");
+  require(max_steering_rad > 0.0 && max_steering_rad < 1.5, "cut.max_steering_rad",
+          "must be in (0, 1.5)");
   require(max_egos_per_run >= 0 && max_test_per_type_per_run >= 0 && bench_per_type >= 0,
           "cut.max_*", "must be >= 0");
   require(!ego_kinds.empty(), "cut.ego_kinds", "needs at least one vehicle kind");

@@ -86,21 +86,30 @@ struct SimulationConfig {
   double record_s = 300.0;              ///< recorded
   double lane_change_duration_s = 4.0;  ///< SUMO's continuous lane changes (--lanechange.duration)
   double time_to_teleport_s = 240.0;    ///< gridlock resolution; teleported vehicles are cut
+  /// Lateral acceleration drivers take junction turns with (caps SUMO's speed on curved
+  /// internal lanes; the map keeps the legal limits).
+  double turn_lateral_accel_mps2 = 3.0;
 
   void validate() const;
 };
 
 /// How the recording is cut into scenarios.
 struct CutConfig {
-  double history_s = 2.0;              ///< kept before the planning start
-  double future_s = 8.0;               ///< expert future kept after the last planning step
-  double closed_loop_s = 15.0;         ///< test scenarios: planning start to end_step
-  double event_offset_s = 3.0;         ///< test scenarios start this long before the tagged event
-  double train_window_s = 40.0;        ///< train/val recordings: at most this long per scenario
-  double min_train_window_s = 16.0;    ///< shorter ego recordings are not used
-  double object_radius_m = 100.0;      ///< objects recorded around the ego
-  double map_radius_m = 110.0;         ///< map kept around the ego path
-  double route_beyond_m = 300.0;       ///< route roadblocks kept past the ego's last position
+  double history_s = 2.0;            ///< kept before the planning start
+  double future_s = 8.0;             ///< expert future kept after the last planning step
+  double closed_loop_s = 15.0;       ///< test scenarios: planning start to end_step
+  double event_offset_s = 3.0;       ///< test scenarios start this long before the tagged event
+  double train_window_s = 40.0;      ///< train/val recordings: at most this long per scenario
+  double min_train_window_s = 16.0;  ///< shorter ego recordings are not used
+  double object_radius_m = 100.0;    ///< objects recorded around the ego
+  double map_radius_m = 110.0;       ///< map kept around the ego path
+  double route_beyond_m = 300.0;     ///< route roadblocks kept past the ego's last position
+  /// Windows whose ego box reaches further off the drivable area are refused (nuPlan's
+  /// drivable-area tolerance).
+  double max_off_road_m = 0.3;
+  /// Windows whose ego needs more steering than this (moving above 1 m/s; a passenger car's
+  /// lock is about 35 degrees) are refused.
+  double max_steering_rad = 0.61;
   int max_egos_per_run = 40;           ///< train/val: egos per run (spread over its vehicles)
   int max_test_per_type_per_run = 30;  ///< test: scenarios per type per run
   int bench_per_type = 20;             ///< bench14: scenarios per type

@@ -279,8 +279,9 @@ bool Cutter::build(const Window& w, const std::string& split, scenario::Scenario
   const int n = w.last - w.first + 1;
   const int k0 = w.first - ego.first;
   // No U-turns for the ego: SUMO's turnarounds (left in the real networks) are tighter than a
-  // car can turn.
+  // car can turn; and no sideways slides (a lane change at a crawl): neither is drivable.
   for (int k = 0; k < n; ++k) {
+    if (ego.flags[k0 + k] & kFlagSlide) return false;
     const int lane = ego.lane[k0 + k];
     if (lane < 0 || net_.lanes[lane].connection < 0) continue;
     if (net_.connections[net_.lanes[lane].connection].direction == 't') return false;
@@ -334,6 +335,9 @@ bool Cutter::build(const Window& w, const std::string& split, scenario::Scenario
     e.steering_angle =
         e.v_lon > 0.5 ? std::atan(sc.ego.vehicle.wheelbase_m * e.yaw_rate / e.v_lon) : 0.0;
     e.valid = true;
+    // Within a car's steering lock: SUMO turns some real networks' corners tighter than a car
+    // can (rear-axle radii near 3 m), which no expert can have driven.
+    if (e.v_lon > 1.0 && std::abs(e.steering_angle) > cut_.max_steering_rad) return false;
   }
 
   // ---- objects within range of the ego ----
@@ -417,6 +421,17 @@ bool Cutter::build(const Window& w, const std::string& split, scenario::Scenario
     if (path.empty() || geometry::distance(path.back(), p) >= 5.0 || k == n - 1) path.push_back(p);
   }
   sc.map = scenario::Map(map_.crop(path, cut_.map_radius_m, route, origin));
+  // The expert stays on the road: SUMO moves vehicles as points along lanes, and where a
+  // junction is tighter than a car can turn (some real networks' corners) the box swings over
+  // the kerb. Such a window is no expert demonstration; refused, with nuPlan's drivable-area
+  // tolerance.
+  for (int k = 0; k < n; ++k) {
+    for (const geometry::Vec2& c : sc.ego.box(static_cast<std::size_t>(k)).corners()) {
+      if (sc.map.layer_contains(scenario::Layer::kDrivableArea, c)) continue;
+      if (sc.map.distance_to_layer(scenario::Layer::kDrivableArea, c) > cut_.max_off_road_m)
+        return false;
+    }
+  }
   for (ElementId id : route) {
     if (sc.map.roadblock(id) != nullptr) sc.route.roadblock_ids.push_back(id);
   }
@@ -451,9 +466,9 @@ bool Cutter::build(const Window& w, const std::string& split, scenario::Scenario
       network_.name, network_.generated() ? "generated" : network_.example_path, run_, ego.sumo_id,
       type.id, type.length_m, type.width_m, w.first, w.last));
   sc.notes.push_back(
-      "poses: SUMO's front position; the rear axle trails it like a kinematic bicycle's "
-      "(heading from the rear axle to the front); body-frame speed and acceleration from SUMO, "
-      "yaw rate by central differences");
+      "poses: the box centre on the path of SUMO's front (half a length behind it); the rear "
+      "axle trails the centre like a kinematic bicycle's (heading from the rear axle to the "
+      "centre); body-frame speed and acceleration from SUMO, yaw rate by central differences");
   sc.notes.push_back(
       fmt::format("objects: every vehicle and pedestrian within {:.0f} m of the ego "
                   "(valid at the steps they are in range)",

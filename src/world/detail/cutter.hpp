@@ -49,7 +49,9 @@ class Cutter {
   int last_usable_step(int object) const;
 
   /// Builds the scenario of a window. Returns false (and leaves `out` unspecified) when objects
-  /// overlap at the planning start or the ego makes a U-turn (a SUMO turnaround) in it.
+  /// overlap at the planning start, the ego makes a U-turn (a SUMO turnaround) or slides
+  /// sideways (kFlagSlide) in it, steers beyond cut.max_steering_rad, or its box leaves the
+  /// drivable area by more than cut.max_off_road_m.
   bool build(const Window& w, const std::string& split, scenario::Scenario& out) const;
 
   int steps(double seconds) const;

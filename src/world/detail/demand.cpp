@@ -69,9 +69,11 @@ std::vector<VehicleTypeInfo> write_vehicle_types(const DemandConfig& cfg, Rng& r
                       rng.uniform(4.1, 5.2),
                       rng.uniform(1.72, 1.98),
                       rng.uniform(1.42, 1.8)};
+    // Accelerations as people drive: below nuPlan's comfort bounds (2.4 m/s^2 accelerating,
+    // 4.05 braking) outside emergencies; SUMO's passenger defaults (2.6 / 4.5) exceed them.
     add(t, fmt::format("accel=\"{}\" decel=\"{}\" emergencyDecel=\"9\" tau=\"{}\" minGap=\"{}\" "
                        "speedFactor=\"{}\" speedDev=\"{}\" {}",
-                       f2(rng.uniform(1.6, 2.8)), f2(rng.uniform(3.2, 4.8)),
+                       f2(rng.uniform(1.3, 2.2)), f2(rng.uniform(2.6, 3.8)),
                        f2(rng.uniform(0.9, 1.8) - 0.3 * aggressiveness), f2(rng.uniform(1.6, 3.0)),
                        f2(rng.uniform(0.93, 1.07)), f2(rng.uniform(0.03, 0.08)),
                        driver(imperfection, aggressiveness)));

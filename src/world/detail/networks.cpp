@@ -220,10 +220,11 @@ fs::path prepare_network(const NetworkSpec& spec, const std::string& sumo_home,
   // No U-turns anywhere (netgenerate's connections, passed on in plain.con.xml, neither): SUMO
   // turns a car around within one lane width, which no car can drive (its rear axle would be
   // pushed backwards), and dead-end turnarounds would also hide the fringe edges that through
-  // traffic enters and leaves by.
+  // traffic enters and leaves by. Junction corners get a 9 m radius (SUMO's default is 4 m, a
+  // corner tighter than a car's rear axle can follow at a turn).
   conv.insert(conv.end(), {"--no-turnarounds", "true", "--junctions.corner-detail", "6",
-                           "--junctions.internal-link-detail", "8", "--tls.default-type", "static",
-                           "-o", net.string()});
+                           "--default.junctions.radius", "9", "--junctions.internal-link-detail",
+                           "8", "--tls.default-type", "static", "-o", net.string()});
   if (spec.sidewalks) conv.insert(conv.end(), {"--sidewalks.guess", "--crossings.guess"});
   if (spec.bike_lanes) conv.push_back("--bikelanes.guess");
   run_tool(conv, sumo_home, dir / "netconvert.log");

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <ctime>
 #include <deque>
+#include <limits>
 #include <unordered_map>
 #include <unordered_set>
 
@@ -27,8 +28,10 @@ struct Live {
   double trace_length = 0.0;   // arc length of the trace
   double first_heading = 0.0;  // SUMO heading when first seen (extrapolates the trace)
   int last_lane = -1;
+  double last_lane_dir = std::numeric_limits<double>::quiet_NaN();  // at the front, last step
   bool has_rear = false;
-  Vec2 rear;  // rear axle (tractrix model), vehicles up to kMaxRigidLength
+  Vec2 rear;    // rear axle (tractrix model), vehicles up to kMaxRigidLength
+  Vec2 middle;  // the point of the front's trace half a length back: the box centre
 };
 
 // Vehicles up to this length are rigid bodies whose rear axle trails the front (a kinematic
@@ -85,6 +88,32 @@ double lane_heading(const RoadNetwork& net, int lane, double pos, double fallbac
   return fallback;
 }
 
+// SUMO's lane changes move a vehicle sideways at a fixed rate (lane width over
+// --lanechange.duration), also when it barely moves forward or stands. Sideways motion (across
+// the lane's direction at the front, averaged over the step) beyond kMaxSlip times the forward
+// motion is taken as a rigid sideways shift of the whole vehicle (its trace and axle move with
+// the front), not as a turn of its path: a front trace that turns sideways would drag the box
+// forwards and around while the car stands. Returns whether it slid.
+constexpr double kMaxSlip = 0.3;
+bool slide_sideways(Live& v, const Vec2& front, double lane_dir) {
+  const double before = v.last_lane_dir;
+  v.last_lane_dir = lane_dir;
+  if (v.trace.empty() || std::isnan(lane_dir) || std::isnan(before)) return false;
+  const Vec2 along =
+      (geometry::unit_from_angle(before) + geometry::unit_from_angle(lane_dir)).normalized();
+  if (along.norm() < 0.5) return false;
+  const Vec2 left = along.left_normal();
+  const Vec2 delta = front - v.trace.back();
+  const double lon = std::max(0.0, delta.dot(along)), lat = delta.dot(left);
+  const double excess = std::abs(lat) - kMaxSlip * lon;
+  if (excess <= 1e-3) return false;
+  const Vec2 shift = left * std::copysign(excess, lat);
+  for (Vec2& p : v.trace) p = p + shift;
+  v.rear = v.rear + shift;
+  v.middle = v.middle + shift;
+  return true;
+}
+
 double cpu_seconds() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC; }
 
 }  // namespace
@@ -134,25 +163,31 @@ Recording record_simulation(const RoadNetwork& net, Demand& demand, const Simula
       const Vec2 front{pos.x, pos.y};
       auto [it, inserted] = live.try_emplace(id);
       Live& v = it->second;
+      const int lane = net.lane(libsumo::Vehicle::getLaneID(id));
+      const double lane_dir = lane_heading(net, lane, libsumo::Vehicle::getLanePosition(id),
+                                           std::numeric_limits<double>::quiet_NaN());
       if (inserted) {
-        v.first_heading = lane_heading(net, net.lane(libsumo::Vehicle::getLaneID(id)),
-                                       libsumo::Vehicle::getLanePosition(id),
-                                       sumo_heading(libsumo::Vehicle::getAngle(id)));
+        v.first_heading =
+            std::isnan(lane_dir) ? sumo_heading(libsumo::Vehicle::getAngle(id)) : lane_dir;
       }
       const double length = libsumo::Vehicle::getLength(id);
+      const bool slid = slide_sideways(v, front, lane_dir);
       push_front_position(v, front, length);
       if (length <= kMaxRigidLength) {
-        // The rear axle is dragged along by the front (a tractrix): it moves along the heading.
-        // It is tracked from the vehicle's insertion, warm-up included: started from a later
-        // heading, it could begin ahead of the front and be pushed backwards.
-        const double d = (1.0 - kRearOverhang) * length;
+        // The rear axle is dragged along by the middle of the vehicle, which SUMO's front has
+        // passed half a length earlier (a tractrix): it moves along the heading. It is tracked
+        // from the vehicle's insertion, warm-up included: started from a later heading, it
+        // could begin ahead of the middle and be pushed backwards.
+        const Vec2 middle = back_point(v, 0.5 * length);
+        const double d = (0.5 - kRearOverhang) * length;
         if (!v.has_rear) {
-          v.rear = front - geometry::unit_from_angle(v.first_heading) * d;
+          v.rear = middle - geometry::unit_from_angle(v.first_heading) * d;
           v.has_rear = true;
         } else {
-          const Vec2 to_front = front - v.rear;
-          if (to_front.norm() > 1e-6) v.rear = front - to_front * (d / to_front.norm());
+          const Vec2 to_middle = middle - v.rear;
+          if (to_middle.norm() > 1e-6) v.rear = middle - to_middle * (d / to_middle.norm());
         }
+        v.middle = middle;
       }
       if (!recording) continue;
       if (v.object < 0) {
@@ -175,8 +210,8 @@ Recording record_simulation(const RoadNetwork& net, Demand& demand, const Simula
       double heading = 0.0;
       Vec2 c;
       if (length <= kMaxRigidLength) {
-        heading = (front - v.rear).angle();
-        c = front - geometry::unit_from_angle(heading) * (0.5 * length);
+        heading = (v.middle - v.rear).angle();
+        c = v.middle;
       } else {
         const Vec2 back = back_point(v, length);
         const Vec2 chord = front - back;
@@ -191,13 +226,13 @@ Recording record_simulation(const RoadNetwork& net, Demand& demand, const Simula
       o.heading.push_back(static_cast<float>(heading));
       o.speed.push_back(static_cast<float>(libsumo::Vehicle::getSpeed(id)));
       o.accel.push_back(static_cast<float>(libsumo::Vehicle::getAcceleration(id)));
-      const int lane = net.lane(libsumo::Vehicle::getLaneID(id));
       std::uint8_t flags = 0;
       if (o.pickup && (libsumo::Vehicle::getStopState(id) & 1) != 0) flags |= kFlagStopped;
       if (colliding.count(id) != 0) {
         flags |= kFlagColliding;
         o.collided = true;
       }
+      if (slid) flags |= kFlagSlide;
       if (lane >= 0 && v.last_lane >= 0 && lane != v.last_lane && !net.lanes[lane].internal &&
           net.lanes[lane].edge == net.lanes[v.last_lane].edge)
         flags |= kFlagLaneChange;

@@ -3,12 +3,15 @@
 // dplan_world.
 //
 // Poses: SUMO reports a vehicle's front-bumper centre and, as its angle, the direction of the
-// lane at the front (degrees clockwise from north), which jumps at every lane joint. The
-// recorder keeps the front position exactly and derives a continuous heading from its motion:
-// for vehicles up to 7.5 m the rear axle trails the front like a kinematic bicycle's (a
-// tractrix: it moves towards the front, keeping its distance), and the heading points from the
-// rear axle to the front; longer vehicles (articulated trucks, long buses) bend along the lane
-// in SUMO, so their box spans the front and the point of the front's trace one length behind.
+// lane at the front (degrees clockwise from north), which jumps at every lane joint. SUMO moves
+// the front along the lane's centre line; the recorder puts the middle of the vehicle on that
+// line instead (the point of the front's trace half a length back), as drivers keep their car,
+// not its bumper, in the lane: a box pinned at the front and swung through SUMO's tight junction
+// turns cuts the corner over the kerb. For vehicles up to 7.5 m the rear axle trails the middle
+// like a kinematic bicycle's (a tractrix: it moves towards the middle, keeping its distance),
+// and the heading points from the rear axle to the middle; longer vehicles (articulated trucks,
+// long buses) bend along the lane in SUMO, so their box spans the front and the point of the
+// front's trace one length behind.
 #pragma once
 
 #include <cstdint>
@@ -26,6 +29,7 @@ enum ObjectFlags : std::uint8_t {
   kFlagStopped = 1,     ///< halted at a SUMO stop (pick-up / drop-off)
   kFlagColliding = 2,   ///< SUMO reports a collision
   kFlagLaneChange = 4,  ///< moved to another lane of the same edge at this step
+  kFlagSlide = 8,       ///< moved sideways faster than a car steers (a SUMO lane change)
 };
 
 struct ObjectTrack {

@@ -4,6 +4,8 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cmath>
+#include <limits>
 #include <map>
 #include <set>
 
@@ -212,6 +214,39 @@ RoadNetwork read_road_network() {
     net.junctions.push_back(std::move(sj));
   }
   return net;
+}
+
+void limit_turn_speeds(const RoadNetwork& net, double lateral_accel_mps2) {
+  // Per connection, over its whole path: from the approach lane's last direction through the
+  // internal lanes to the exit lane's first direction (the real networks turn much of a corner
+  // at the joints between lanes).
+  auto direction = [](const std::vector<Vec2>& pts, bool at_end) {
+    const std::size_t n = pts.size();
+    return at_end ? (pts[n - 1] - pts[n - 2]).angle() : (pts[1] - pts[0]).angle();
+  };
+  std::vector<double> cap(net.lanes.size(), std::numeric_limits<double>::infinity());
+  for (const SumoConnection& c : net.connections) {
+    if (c.chain.empty()) continue;
+    double turn = 0.0, length = 0.0;
+    double dir = direction(net.lanes[c.from_lane].shape, true);
+    for (int k : c.chain) {
+      const SumoLane& l = net.lanes[k];
+      length += l.length_m;
+      for (std::size_t i = 1; i < l.shape.size(); ++i) {
+        const Vec2 d = l.shape[i] - l.shape[i - 1];
+        if (d.norm() < 1e-3) continue;
+        turn += std::abs(geometry::angle_diff(d.angle(), dir));
+        dir = d.angle();
+      }
+    }
+    turn += std::abs(geometry::angle_diff(direction(net.lanes[c.to_lane].shape, false), dir));
+    if (turn < 0.2 || length <= 0.0) continue;  // (nearly) straight through
+    const double v = std::sqrt(lateral_accel_mps2 * length / turn);
+    for (int k : c.chain) cap[k] = std::min(cap[k], v);
+  }
+  for (std::size_t k = 0; k < net.lanes.size(); ++k) {
+    if (cap[k] < net.lanes[k].speed_mps) libsumo::Lane::setMaxSpeed(net.lanes[k].id, cap[k]);
+  }
 }
 
 }  // namespace dplan::world::detail

@@ -80,4 +80,11 @@ struct RoadNetwork {
 /// Reads the network of the simulation libsumo has loaded.
 RoadNetwork read_road_network();
 
+/// Caps SUMO's speed on the internal lanes of every turning connection at
+/// sqrt(lateral_accel * radius) (its mean radius: length over the total turn, the joints with
+/// the approach and exit lanes included), the speed drivers take a turn at. SUMO's own cap
+/// (netconvert --junctions.limit-turn-speed, 5.5 m/s^2, baked into the real networks) is above
+/// the lateral accelerations and yaw rates people accept. `net` keeps the legal limits.
+void limit_turn_speeds(const RoadNetwork& net, double lateral_accel_mps2);
+
 }  // namespace dplan::world::detail

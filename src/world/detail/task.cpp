@@ -100,6 +100,7 @@ TaskSummary run_task(const TaskSpec& spec) {
   std::string demand_note;
   try {
     net = read_road_network();
+    limit_turn_speeds(net, spec.sim.turn_lateral_accel_mps2);
     Demand demand(net, spec.demand, types, spec.density_per_lane_km, mix_seed(spec.seed, 17));
     demand_note = demand.describe();
     rec = record_simulation(net, demand, spec.sim);

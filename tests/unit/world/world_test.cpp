@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <map>
 #include <set>
 
@@ -131,6 +132,19 @@ TEST_F(TinyWorld, ScenariosAreCutAsSpecified) {
       for (const auto& a : t.states) {
         if (!a.valid) continue;
         EXPECT_GT(a.length, 0.0);
+      }
+    }
+    // The expert is drivable: within a car's steering lock and on the road (nuPlan's 0.3 m).
+    const CutConfig cut;
+    for (std::size_t k = 0; k < sc.ego.states.size(); ++k) {
+      const auto& s = sc.ego.states[k];
+      if (s.v_lon > 1.0) {
+        EXPECT_LE(std::abs(s.steering_angle), cut.max_steering_rad) << e.id;
+      }
+      for (const auto& c : sc.ego.box(k).corners()) {
+        if (sc.map.layer_contains(scenario::Layer::kDrivableArea, c)) continue;
+        EXPECT_LE(sc.map.distance_to_layer(scenario::Layer::kDrivableArea, c), cut.max_off_road_m)
+            << e.id << " step " << k;
       }
     }
   }
