@@ -15,6 +15,7 @@ option(DPLAN_BUILD_APPS "Build the dplan command-line tool" ${PROJECT_IS_TOP_LEV
 option(DPLAN_BUILD_BENCH "Build the benchmarks" ${PROJECT_IS_TOP_LEVEL})
 option(DPLAN_WERROR "Treat compiler warnings as errors" OFF)
 option(DPLAN_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(DPLAN_FUZZ "Build the libFuzzer targets in tests/fuzz (clang; needs no libtorch)" OFF)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 include(dplan_helpers)
@@ -38,7 +39,11 @@ find_package(zstd CONFIG REQUIRED)
 find_package(OpenSSL REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(GDAL CONFIG REQUIRED)          # GeoPackage reading + PROJ reprojection (nuPlan maps)
-find_package(Torch REQUIRED)
+if(DPLAN_FUZZ)
+  find_package(Torch QUIET)                 # the fuzz targets read outside data without libtorch
+else()
+  find_package(Torch REQUIRED)
+endif()
 find_package(SUMO CONFIG QUIET)             # embedded world (libsumo); optional until it is used
 
 if(DPLAN_BUILD_TESTS)
@@ -51,7 +56,19 @@ endif()
 dplan_git_revision(DPLAN_GIT_REVISION)
 configure_file(cmake/version.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/dplan/core/version.hpp @ONLY)
 
+if(DPLAN_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "DPLAN_FUZZ needs clang (libFuzzer): CC=clang CXX=clang++ cmake ...")
+  endif()
+  # Coverage feedback and sanitizers in every library the fuzz targets reach (tests/fuzz/README.md).
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 add_subdirectory(src)
+if(DPLAN_FUZZ)
+  add_subdirectory(tests/fuzz)
+endif()
 if(DPLAN_BUILD_APPS)
   add_subdirectory(apps/dplan)
 endif()

@@ -17,6 +17,7 @@ dplan_add_test(store_test SOURCES unit/scenario/store_test.cpp LIBS dplan_scenar
 include(unit/io/womd.cmake)
 include(unit/io/scenarionet.cmake)
 include(unit/io/nuplan.cmake)
+include(unit/io/fuzz.cmake)
 # modules developed alongside: one cmake fragment each
 foreach(fragment unit/metrics/metrics.cmake unit/sim/sim.cmake unit/planners/planners.cmake
                  unit/planners/pdm.cmake unit/planners/diffusion.cmake unit/features/features.cmake unit/model/model.cmake

@@ -1,0 +1,8 @@
+# dplan_fuzz_targets: the fuzz entry points (fuzz_targets.cpp), for the libFuzzer targets in
+# this folder and for the regression test in tests/unit/io (which builds without DPLAN_FUZZ).
+if(NOT TARGET dplan_fuzz_targets)
+  add_library(dplan_fuzz_targets STATIC ${CMAKE_CURRENT_LIST_DIR}/fuzz_targets.cpp)
+  target_include_directories(dplan_fuzz_targets PUBLIC ${PROJECT_SOURCE_DIR}/tests)
+  target_link_libraries(dplan_fuzz_targets PUBLIC dplan_io dplan_scenario
+                        PRIVATE dplan_nuplan_fixture dplan_warnings dplan_sanitizers)
+endif()

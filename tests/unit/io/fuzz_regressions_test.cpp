@@ -1,0 +1,64 @@
+// Replays tests/fuzz/regressions/<target>/* (inputs the fuzzers once crashed on) through the fuzz
+// entry points: each must import cleanly or throw dplan::Error, never anything else.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <exception>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <string>
+#include <vector>
+
+#include "dplan/core/error.hpp"
+#include "fuzz/fuzz_targets.hpp"
+
+namespace fs = std::filesystem;
+
+namespace {
+
+std::vector<std::uint8_t> read_bytes(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+// What run_input() would let escape: any exception but dplan::Error.
+std::string unexpected_exception(const dplan::fuzz::FuzzTarget& t,
+                                 const std::vector<std::uint8_t>& bytes) {
+  try {
+    dplan::fuzz::run_input(t, bytes.data(), bytes.size());
+  } catch (const std::exception& e) {
+    return std::string("std::exception: ") + e.what();
+  } catch (...) {
+    return "a non-std exception";
+  }
+  return "";
+}
+
+}  // namespace
+
+TEST(FuzzRegressions, EveryTargetTakesAnEmptyAndATinyInput) {
+  for (const auto& t : dplan::fuzz::fuzz_targets()) {
+    EXPECT_EQ(unexpected_exception(t, {}), "") << t.name << ": empty input";
+    EXPECT_EQ(unexpected_exception(t, {'{', '}'}), "") << t.name << ": \"{}\"";
+  }
+}
+
+TEST(FuzzRegressions, EveryRegressionInputYieldsSuccessOrDataError) {
+  const fs::path root = DPLAN_FUZZ_REGRESSIONS_DIR;
+  std::size_t replayed = 0;
+  for (const auto& t : dplan::fuzz::fuzz_targets()) {
+    const fs::path dir = root / t.name;
+    if (!fs::is_directory(dir)) continue;
+    std::vector<fs::path> files;
+    for (const auto& e : fs::directory_iterator(dir))
+      if (e.is_regular_file()) files.push_back(e.path());
+    std::sort(files.begin(), files.end());
+    for (const auto& f : files) {
+      EXPECT_EQ(unexpected_exception(t, read_bytes(f)), "") << t.name << ": " << f;
+      ++replayed;
+    }
+  }
+  // The folders are committed with at least one input each for the crashes fixed so far.
+  RecordProperty("replayed", static_cast<int>(replayed));
+}
