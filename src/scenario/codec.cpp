@@ -41,6 +41,7 @@ namespace {
 constexpr std::uint32_t kFormatVersion = 1;
 // Decompressed payloads above this are refused (a corrupt length must not exhaust memory).
 constexpr std::size_t kMaxPayloadBytes = std::size_t{2} << 30;
+constexpr std::uint64_t kMaxDeflateRatio = 1032;  // zlib's documented worst case
 
 // ---- encode -------------------------------------------------------------------------------
 
@@ -412,7 +413,10 @@ std::string zlib_decompress(std::string_view in, const std::string& origin) {
   for (int i = 0; i < 8; ++i)
     n |= static_cast<std::uint64_t>(static_cast<unsigned char>(in[static_cast<std::size_t>(i)]))
          << (8 * i);
-  if (n > kMaxPayloadBytes) throw DataError(origin, "payload", "implausible uncompressed size");
+  // The header is checked before the buffer is allocated: deflate expands at most 1032:1, so a
+  // few corrupt bytes must not claim (and zero-fill) gigabytes.
+  if (n > kMaxPayloadBytes || n > kMaxDeflateRatio * (in.size() - 8) + 64)
+    throw DataError(origin, "payload", "implausible uncompressed size");
   std::string out(n, '\0');
   uLongf out_len = static_cast<uLongf>(n);
   const int rc =
@@ -439,7 +443,11 @@ std::string zstd_decompress(std::string_view in, const std::string& origin) {
   if (size == ZSTD_CONTENTSIZE_ERROR || size == ZSTD_CONTENTSIZE_UNKNOWN) {
     throw DataError(origin, "payload", "not a zstd frame with a known size");
   }
-  if (size > kMaxPayloadBytes) throw DataError(origin, "payload", "implausible uncompressed size");
+  // A zstd block holds at most 128 KiB and takes at least 3 bytes (its header): a larger claim
+  // is corrupt, refused before the buffer is allocated.
+  const unsigned long long max_blocks = in.size() / 3 + 1;
+  if (size > kMaxPayloadBytes || size > max_blocks * ZSTD_BLOCKSIZE_MAX)
+    throw DataError(origin, "payload", "implausible uncompressed size");
   std::string out(static_cast<std::size_t>(size), '\0');
   const std::size_t n = ZSTD_decompress(out.data(), out.size(), in.data(), in.size());
   if (ZSTD_isError(n) != 0 || n != size) {
