@@ -12,7 +12,8 @@ endif()
 # The entry points, shared with tests/unit/io/fuzz_regressions_test.cpp.
 include(${CMAKE_CURRENT_SOURCE_DIR}/fuzz_targets.cmake)
 
-set(DPLAN_FUZZ_TARGETS womd_json scenarionet_json nuplan_db nuplan_map npz npy codec store)
+set(DPLAN_FUZZ_TARGETS womd_json scenarionet_json nuplan_db nuplan_map nuplan_sql npz npy codec store
+                       store_sql)
 set(DPLAN_FUZZ_EXECUTABLES "")
 foreach(name ${DPLAN_FUZZ_TARGETS})
   list(APPEND DPLAN_FUZZ_EXECUTABLES ${name}_fuzz)

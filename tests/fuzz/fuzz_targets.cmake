@@ -4,5 +4,5 @@ if(NOT TARGET dplan_fuzz_targets)
   add_library(dplan_fuzz_targets STATIC ${CMAKE_CURRENT_LIST_DIR}/fuzz_targets.cpp)
   target_include_directories(dplan_fuzz_targets PUBLIC ${PROJECT_SOURCE_DIR}/tests)
   target_link_libraries(dplan_fuzz_targets PUBLIC dplan_io dplan_scenario
-                        PRIVATE dplan_nuplan_fixture dplan_warnings dplan_sanitizers)
+                        PRIVATE dplan_nuplan_fixture SQLite::SQLite3 dplan_warnings dplan_sanitizers)
 endif()

@@ -1,5 +1,6 @@
 #include "fuzz/fuzz_targets.hpp"
 
+#include <sqlite3.h>
 #include <unistd.h>
 
 #include <cstdlib>
@@ -62,6 +63,41 @@ void nuplan_map(const std::uint8_t* data, std::size_t size) {
   import("nuplan", db, options);
 }
 
+// Copies `db` to `name` and runs the fuzz input on the copy as SQL (errors ignored): mutations
+// that keep the file a valid database, which byte flips almost never do. Statements that would
+// touch other files (ATTACH, VACUUM INTO) are refused and long queries interrupted.
+fs::path mutate_db(const fs::path& db, const std::string& name, const std::uint8_t* data,
+                   std::size_t size) {
+  const fs::path p = scratch_dir() / name;
+  fs::create_directories(p.parent_path());
+  fs::copy_file(db, p, fs::copy_options::overwrite_existing);
+  sqlite3* raw = nullptr;
+  if (sqlite3_open_v2(p.c_str(), &raw, SQLITE_OPEN_READWRITE, nullptr) != SQLITE_OK) {
+    sqlite3_close(raw);
+    throw std::runtime_error("fuzz: cannot open " + p.string());
+  }
+  sqlite3_limit(raw, SQLITE_LIMIT_ATTACHED, 0);
+  sqlite3_set_authorizer(
+      raw,
+      [](void*, int action, const char*, const char*, const char*, const char*) {
+        return action == SQLITE_ATTACH || action == SQLITE_DETACH ? SQLITE_DENY : SQLITE_OK;
+      },
+      nullptr);
+  int ticks = 0;
+  sqlite3_progress_handler(
+      raw, 1000, [](void* n) { return ++*static_cast<int*>(n) > 20000 ? 1 : 0; }, &ticks);
+  const std::string sql(reinterpret_cast<const char*>(data), size);
+  sqlite3_exec(raw, sql.c_str(), nullptr, nullptr, nullptr);
+  sqlite3_close(raw);
+  return p;
+}
+
+void nuplan_sql(const std::uint8_t* data, std::size_t size) {
+  io::ImportOptions options;
+  options.nuplan_map = nuplan_fixture().gpkg_path;
+  import("nuplan", mutate_db(nuplan_fixture().db_path, "nuplan_sql/log.db", data, size), options);
+}
+
 // The conversions a reader of the arrays calls; each may refuse a dtype with dplan::Error.
 void use_array(const io::NpyArray& a) {
   const auto guarded = [](auto&& fn) {
@@ -101,8 +137,7 @@ void codec(const std::uint8_t* data, std::size_t size) {
   sc.validate();
 }
 
-void store(const std::uint8_t* data, std::size_t size) {
-  const fs::path p = write_input("store/store.db", data, size);
+void read_store(const fs::path& p) {
   const auto s = scenario::ScenarioStore::open(p, scenario::ScenarioStore::Mode::kReadOnly);
   (void)s.size();
   (void)s.summary();
@@ -115,6 +150,33 @@ void store(const std::uint8_t* data, std::size_t size) {
     } catch (const Error&) {  // one corrupt payload does not hide the others
     }
   }
+}
+
+void store(const std::uint8_t* data, std::size_t size) {
+  read_store(write_input("store/store.db", data, size));
+}
+
+// A valid store holding one scenario of the nuPlan fixture, written once per process.
+const fs::path& seed_store() {
+  static const fs::path p = [] {
+    io::ImportOptions options;
+    options.nuplan_map = nuplan_fixture().gpkg_path;
+    io::ImportReport report;
+    const auto scenes = io::make_importer("nuplan", options)->import_file(nuplan_fixture().db_path,
+                                                                          report);
+    const fs::path path = scratch_dir() / "seed_store.db";
+    auto s = scenario::ScenarioStore::open(path, scenario::ScenarioStore::Mode::kReadWrite);
+    auto tx = s.begin();
+    tx.put(scenes.at(0));
+    tx.log("fuzz", "seed store");
+    tx.commit();
+    return path;
+  }();
+  return p;
+}
+
+void store_sql(const std::uint8_t* data, std::size_t size) {
+  read_store(mutate_db(seed_store(), "store_sql/store.db", data, size));
 }
 
 }  // namespace
@@ -138,6 +200,7 @@ const std::vector<FuzzTarget>& fuzz_targets() {
       {"nuplan_db", nuplan_db}, {"nuplan_map", nuplan_map},
       {"npz", npz},             {"npy", npy},
       {"codec", codec},         {"store", store},
+      {"nuplan_sql", nuplan_sql}, {"store_sql", store_sql},
   };
   return targets;
 }

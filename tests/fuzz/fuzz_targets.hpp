@@ -21,7 +21,8 @@ struct FuzzTarget {
   void (*run)(const std::uint8_t* data, std::size_t size);
 };
 
-/// Every target: womd_json, scenarionet_json, nuplan_db, nuplan_map, npz, npy, codec, store.
+/// Every target: womd_json, scenarionet_json, nuplan_db, nuplan_map, npz, npy, codec, store, and
+/// nuplan_sql / store_sql (the input is SQL run on a copy of a valid log / store).
 const std::vector<FuzzTarget>& fuzz_targets();
 const FuzzTarget& fuzz_target(const std::string& name);
 

@@ -6,7 +6,8 @@
 #     into the build dir, never into the repository;
 #   - small .npz / .npy files cut from the repository's golden files (tests/golden);
 #   - stores, payloads, .npz / .npy and the nuPlan fixture from dplan_fuzz_seeds (tests/support);
-#   - the committed regression inputs (tests/fuzz/regressions/<target>/).
+#   - the committed SQL seeds (tests/fuzz/seeds/<target>/) and regression inputs
+#     (tests/fuzz/regressions/<target>/).
 # Without the shared data the JSON targets are seeded from the regressions only.
 set -euo pipefail
 
@@ -15,7 +16,7 @@ repo="$(cd "$here/../.." && pwd)"
 build="$(cd "${1:?usage: make_corpus.sh BUILD_DIR [CORPUS_DIR]}" && pwd)"
 corpus="${2:-$build/fuzz/corpus}"
 data="${DPLAN_SHARED_DATA:-$repo/../shared/data}"
-targets=(womd_json scenarionet_json nuplan_db nuplan_map npz npy codec store)
+targets=(womd_json scenarionet_json nuplan_db nuplan_map nuplan_sql npz npy codec store store_sql)
 
 for t in "${targets[@]}"; do mkdir -p "$corpus/$t"; done
 
@@ -54,6 +55,8 @@ PY
 "$build/fuzz/dplan_fuzz_seeds" "$corpus" "${shrunk_womd[@]:0:2}"
 
 for t in "${targets[@]}"; do
-  if [[ -d "$here/regressions/$t" ]]; then cp -f "$here/regressions/$t"/* "$corpus/$t/" 2>/dev/null || true; fi
+  for src in "$here/seeds/$t" "$here/regressions/$t"; do
+    if [[ -d "$src" ]]; then cp -f "$src"/* "$corpus/$t/"; fi
+  done
   echo "$t: $(ls "$corpus/$t" | wc -l) seeds, $(du -sh "$corpus/$t" | cut -f1)"
 done

@@ -1,0 +1,1 @@
+UPDATE lidar_box SET yaw = 'north', width = NULL;

@@ -1,0 +1,1 @@
+UPDATE category SET name = 'unicorn';

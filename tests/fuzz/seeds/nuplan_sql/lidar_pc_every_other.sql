@@ -1,0 +1,1 @@
+DELETE FROM lidar_pc WHERE rowid % 2 = 0;

@@ -1,0 +1,1 @@
+UPDATE log SET map_version = NULL, location = '';

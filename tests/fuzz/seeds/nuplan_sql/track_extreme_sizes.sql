@@ -1,0 +1,1 @@
+UPDATE track SET length = -1e308, width = 9e307;

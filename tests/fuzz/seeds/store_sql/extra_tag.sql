@@ -1,0 +1,1 @@
+INSERT INTO scenario_tags SELECT id, 'extra' FROM scenarios;

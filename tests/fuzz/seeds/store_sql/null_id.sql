@@ -1,0 +1,1 @@
+UPDATE scenarios SET id = NULL;

@@ -1,0 +1,1 @@
+UPDATE scenario_payloads SET data = NULL;

@@ -1,0 +1,1 @@
+UPDATE scenario_payloads SET codec = 'protobuf+lz4';
