@@ -59,6 +59,6 @@ TEST(FuzzRegressions, EveryRegressionInputYieldsSuccessOrDataError) {
       ++replayed;
     }
   }
-  // The folders are committed with at least one input each for the crashes fixed so far.
+  EXPECT_GT(replayed, 0u) << "no regression inputs under " << root;
   RecordProperty("replayed", static_cast<int>(replayed));
 }
