@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include "dplan/sim/simulator.hpp"
+
 namespace dplan::planners {
 
 void LogReplayPlanner::initialize_impl(const sim::PlannerInitialization& init) {
@@ -18,7 +20,7 @@ sim::PlannerOutput LogReplayPlanner::compute_impl(const sim::PlannerInput& input
   std::vector<sim::EgoDynamicState> states;
   for (std::size_t k = now; k < sc.num_steps(); ++k) {
     if (static_cast<double>(sc.timestamps_us[k] - t0) * 1e-6 > horizon_s_ + 1e-6) break;
-    if (!sc.ego.states[k].valid) continue;
+    if (!sim::usable_log_state(sc.ego.states[k])) continue;  // gaps and broken (non-finite) states
     states.push_back(sim::EgoDynamicState::from_log(sc.ego.states[k], sc.timestamps_us[k]));
   }
   sim::PlannerOutput out;

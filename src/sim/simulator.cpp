@@ -45,6 +45,12 @@ Trajectory stopping_trajectory(const EgoDynamicState& ego, double horizon_s = 8.
 
 }  // namespace
 
+bool usable_log_state(const scenario::EgoState& s) {
+  return s.valid && std::isfinite(s.x) && std::isfinite(s.y) && std::isfinite(s.heading) &&
+         std::isfinite(s.v_lon) && std::isfinite(s.v_lat) && std::isfinite(s.a_lon) &&
+         std::isfinite(s.a_lat) && std::isfinite(s.steering_angle) && std::isfinite(s.yaw_rate);
+}
+
 SimulationHistory simulate(const scenario::Scenario& sc, Planner& planner,
                            const SimulationConfig& cfg) {
   cfg.validate();
@@ -62,6 +68,9 @@ SimulationHistory simulate(const scenario::Scenario& sc, Planner& planner,
   }
   if (!sc.ego.states[start].valid)
     throw DataError(sc.id, "ego.states", "the ego is not valid at the start step");
+  if (!usable_log_state(sc.ego.states[start]))
+    throw DataError(sc.id, "ego.states",
+                    fmt::format("the ego state at the start step {} is not finite", start));
   const std::size_t n = last - start + 1;  // scenario iterations
 
   SimulationHistory h;
@@ -69,11 +78,12 @@ SimulationHistory simulate(const scenario::Scenario& sc, Planner& planner,
   h.vehicle = cfg.vehicle.value_or(sc.ego.vehicle);
   h.mode = cfg.mode;
   h.start_step = start;
-  // The expert: the logged ego at every iteration (holding the last valid state over gaps).
+  // The expert: the logged ego at every iteration (holding the last usable state over gaps and
+  // over broken, non-finite states).
   h.expert.reserve(n);
   for (std::size_t k = start; k <= last; ++k) {
     const auto& s = sc.ego.states[k];
-    if (s.valid || h.expert.empty()) {
+    if (usable_log_state(s) || h.expert.empty()) {
       h.expert.push_back(EgoDynamicState::from_log(s, sc.timestamps_us[k]));
     } else {
       auto held = h.expert.back();
@@ -87,7 +97,7 @@ SimulationHistory simulate(const scenario::Scenario& sc, Planner& planner,
   std::deque<Detections> obs_history;
   const std::size_t first = start + 1 >= cfg.history_length ? start + 1 - cfg.history_length : 0;
   for (std::size_t k = first; k < start; ++k) {
-    if (!sc.ego.states[k].valid) continue;
+    if (!usable_log_state(sc.ego.states[k])) continue;
     ego_history.push_back(EgoDynamicState::from_log(sc.ego.states[k], sc.timestamps_us[k]));
     obs_history.push_back(log_detections(sc, k));
   }

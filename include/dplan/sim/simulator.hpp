@@ -51,8 +51,12 @@ struct SimulationHistory {
   std::size_t num_iterations() const { return ego.size(); }
 };
 
+/// A logged ego state the simulation and log replay take: valid, and its pose, velocity,
+/// acceleration, steering and yaw rate finite (a state marked valid may still be broken data).
+bool usable_log_state(const scenario::EgoState& s);
+
 /// Runs one scenario. Throws dplan::DataError for a scenario the simulation cannot start
-/// (too short, no valid ego at the start) and propagates planner exceptions.
+/// (too short, no valid or a non-finite ego at the start) and propagates planner exceptions.
 SimulationHistory simulate(const scenario::Scenario& scenario, Planner& planner,
                            const SimulationConfig& config);
 
