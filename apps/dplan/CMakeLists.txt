@@ -20,5 +20,8 @@ foreach(lib dplan_features dplan_model dplan_diffusion dplan_diffusion_planner d
     target_link_libraries(dplan PRIVATE ${lib})
   endif()
 endforeach()
+if(TARGET dplan_guidance)
+  target_compile_definitions(dplan PRIVATE DPLAN_HAVE_GUIDANCE=1)  # bench plan --guide
+endif()
 target_include_directories(dplan PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 set_target_properties(dplan PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)

@@ -12,14 +12,20 @@
 #include <ctime>
 #include <iostream>
 #include <numeric>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <vector>
 
 #include "commands.hpp"
+#include "dplan/core/error.hpp"
 #include "dplan/io/npz.hpp"
 #include "dplan/model/checkpoint.hpp"
 #include "dplan/model/flops.hpp"
 #include "dplan/model/inference.hpp"
+#ifdef DPLAN_HAVE_GUIDANCE  // set by apps/dplan/CMakeLists.txt with the guidance module
+#include "dplan/guidance/drivable_sdf.hpp"
+#include "dplan/guidance/guidance.hpp"
+#endif
 
 // OpenBLAS keeps its own thread pool; set it too when the library is loaded (weak: absent
 // with other BLAS implementations).
@@ -38,6 +44,9 @@ struct BenchOptions {
   std::uint64_t seed = 1;
   bool json = false;
   bool no_tune_allocator = false;
+  std::vector<std::string> guide;  ///< --guide specs (docs/guidance.md)
+  double guide_scale = 1.0;
+  std::string guide_mode = "network";
 };
 
 void set_threads(int n) {
@@ -124,6 +133,14 @@ int run_bench_plan(const BenchOptions& o) {
   const auto raw = load_scene(o, cfg);
   model::PlanOptions opt;
   opt.samples = o.samples;
+#ifdef DPLAN_HAVE_GUIDANCE
+  std::optional<guidance::Guidance> guide;
+  if (!o.guide.empty())
+    guide.emplace(guidance::GuidanceConfig::from_specs(o.guide, o.guide_scale, o.guide_mode));
+#else
+  if (!o.guide.empty())
+    throw ConfigError("dplan bench plan", "--guide", "this build has no guidance module");
+#endif
   auto gen = model::make_generator(o.seed);
   std::vector<double> ms, cpu;
   torch::Tensor last;
@@ -131,6 +148,23 @@ int run_bench_plan(const BenchOptions& o) {
     auto t0 = Clock::now();
     const double c0 = cpu_ms();
     auto in = ck.normalization.observation.apply(raw);
+#ifdef DPLAN_HAVE_GUIDANCE
+    if (guide) {
+      // The per-plan work of the closed loop: the scene rows and, for drivable-area guidance,
+      // the distance field (here of a straight 7 m road along the ego's heading: the synthetic
+      // scenes have no map polygons; rasterising and the distance transform cost the same).
+      guidance::GuidanceScene scene = guidance::scene_from_inputs(raw);
+      if (guide->needs_map()) {
+        scene.grid = guide->sdf_grid();
+        geometry::Polygon road;
+        road.outer = {{-60.0, -3.5}, {260.0, -3.5}, {260.0, 3.5}, {-60.0, 3.5}};
+        scene.sdf = guidance::sdf_from_mask(guidance::rasterize({road}, scene.grid), scene.grid)
+                        .to(torch::kFloat)
+                        .unsqueeze(0);
+      }
+      opt.guidance = guide->hook(std::move(scene));
+    }
+#endif
     auto r = model::plan(net, ck.normalization.state, in, opt, gen);
     last = r.prediction;
     const double t = ms_since(t0), c = cpu_ms() - c0;
@@ -173,6 +207,9 @@ int run_bench_plan(const BenchOptions& o) {
     j["linear_floor_cpu_ms"] = kernel_floor_cpu_ms;
     j["ratio_to_linear_floor_cpu"] = median_cpu / kernel_floor_cpu_ms;
     j["allocator_tuned"] = tuned;
+    j["guide"] = o.guide;
+    j["guide_scale"] = o.guide_scale;
+    j["guide_mode"] = o.guide_mode;
     j["config"] = cfg.name;
     j["parameters"] = net->parameter_count();
     j["scene"] = {{"source", o.scene},         {"agents", counts.agents},
@@ -182,6 +219,13 @@ int run_bench_plan(const BenchOptions& o) {
     j["torch"] = TORCH_VERSION;
     std::cout << j.dump(2) << '\n';
     return kOk;
+  }
+  if (!o.guide.empty()) {
+    std::string specs;
+    for (const auto& g : o.guide) specs += (specs.empty() ? "" : " ") + g;
+    std::cout << fmt::format("guidance: {} (scale {}, mode {}); the floors count the unguided "
+                             "plan's operations\n",
+                             specs, o.guide_scale, o.guide_mode);
   }
   std::cout << fmt::format(
       "plan ({} config, {} sample(s), {} thread(s), scene {}: {} agents, {} static, {} lanes)\n"
@@ -219,6 +263,13 @@ void register_bench(CLI::App& app, Action& action) {
               "One JSON object: median_ms, p90_ms, samples, threads, flops, gemm_gflops, ...");
   p->add_flag("--no-tune-allocator", opt->no_tune_allocator,
               "Leave glibc's allocator as it is (see tune_allocator_for_inference)");
+  p->add_option("--guide", opt->guide,
+                "Guidance energy NAME[:WEIGHT][,KEY=VALUE...], repeatable (docs/guidance.md)")
+      ->expected(1)
+      ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);  // repeatable
+  p->add_option("--guide-scale", opt->guide_scale, "Guidance scale (multiplies every weight)");
+  p->add_option("--guide-mode", opt->guide_mode, "Guidance gradient: network or x0")
+      ->check(CLI::IsMember({"network", "x0"}));
   p->callback([opt, &action] { action = [opt] { return run_bench_plan(*opt); }; });
 }
 

@@ -32,6 +32,10 @@ struct PlanCmdOptions {
   std::uint64_t seed = 0;
   int threads = 1;
   bool no_route = false;
+  bool no_speed_limits = false;
+  std::vector<std::string> guide;
+  double guide_scale = 1.0;
+  std::string guide_mode = "network";
   std::string out;
 };
 
@@ -62,20 +66,31 @@ int run_plan(const PlanCmdOptions& o) {
   cfg.seed = o.seed;
   cfg.threads = o.threads;
   cfg.use_route = !o.no_route;
+  cfg.use_speed_limits = !o.no_speed_limits;
+  cfg.guide = o.guide;
+  cfg.guide_scale = o.guide_scale;
+  cfg.guide_mode = o.guide_mode;
   planners::DiffusionPlanner planner(cfg);
 
   const features::FeatureSample sample =
       features::build_features(features::from_scenario(sc, static_cast<std::size_t>(step), false, cfg.features),
                                cfg.features);
   const std::int64_t now_us = sc.timestamps_us[static_cast<std::size_t>(step)];
-  const planners::DiffusionPlan plan = planner.plan_sample(sample, now_us);
+  const planners::DiffusionPlan plan = planner.plan_sample(sample, now_us, &sc.map);
 
   json out = {{"scenario", sc.id},
               {"step", step},
               {"time_us", now_us},
               {"checkpoint", planner.config().checkpoint},
               {"status", sim::to_string(plan.status)},
-              {"message", plan.message}};
+              {"message", plan.message},
+              {"ego_pose", {{"x", sample.ego_pose.x}, {"y", sample.ego_pose.y}, {"heading", sample.ego_pose.heading}}}};
+  if (!o.guide.empty()) {
+    json energies = json::object();
+    for (const auto& [name, value] : plan.energies) energies[name] = value;
+    out["guidance"] = {{"guide", o.guide}, {"scale", o.guide_scale}, {"mode", o.guide_mode},
+                       {"energies", energies}};
+  }
   if (plan.status == sim::PlanStatus::kOk) {
     // The logged ego history (2.1 s) for the Savitzky-Golay velocities, as in the closed loop.
     std::vector<sim::EgoDynamicState> history;
@@ -130,6 +145,15 @@ void register_plan(CLI::App& app, Action& action) {
   cmd->add_option("--seed", opt->seed, "Noise seed");
   cmd->add_option("--threads", opt->threads, "Intra-op threads")->check(CLI::PositiveNumber);
   cmd->add_flag("--no-route", opt->no_route, "Hide the route lanes from the model");
+  cmd->add_flag("--no-speed-limits", opt->no_speed_limits, "Mask the lane speed limits from the model");
+  cmd->add_option("--guide", opt->guide,
+                  "Guidance energy NAME[:WEIGHT][,KEY=VALUE...], repeatable (collision, "
+                  "collision-official, speed, comfort, drivable; docs/guidance.md)")
+      ->expected(1)
+      ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);  // repeatable
+  cmd->add_option("--guide-scale", opt->guide_scale, "Guidance scale (multiplies every weight)");
+  cmd->add_option("--guide-mode", opt->guide_mode, "Guidance gradient: network or x0")
+      ->check(CLI::IsMember({"network", "x0"}));
   cmd->add_option("--out", opt->out, "plan.json to write (default: standard output)");
   cmd->callback([opt, &action] { action = [opt] { return run_plan(*opt); }; });
 }

@@ -266,6 +266,12 @@ int run_simulate(const SimulateOptions& opt) {
   const metrics::Aggregate agg = metrics::aggregate(scores);
   json summary;
   summary["planner"] = opt.planner;
+  if (!opt.planner_options.guide.empty()) {
+    summary["guidance"] = {{"guide", opt.planner_options.guide},
+                           {"scale", opt.planner_options.guide_scale},
+                           {"mode", opt.planner_options.guide_mode}};
+  }
+  if (!opt.planner_options.use_speed_limits) summary["use_speed_limits"] = false;
   summary["mode"] = opt.mode == "reactive" ? "reactive" : "non-reactive";
   summary["store"] = opt.store;
   summary["num_scenarios"] = scores.size();
@@ -323,10 +329,26 @@ void register_simulate(CLI::App& app, Action& action) {
                   "Learned planners: intra-op threads per simulation")
       ->default_val(1);
   cmd->add_option("--samples", opt->planner_options.samples,
-                  "Learned planners: samples per plan (the first is driven)")
-      ->default_val(1);
+                  "Learned planners: samples per plan (diffusion: 1, the first is driven; "
+                  "diffusion-refine: 8, the best by PDM's scorer is driven)")
+      ->check(CLI::NonNegativeNumber)
+      ->default_val(0);
   cmd->add_option("--seed", opt->planner_options.seed, "Learned planners: noise seed")
       ->default_val(0);
+  cmd->add_option("--guide", opt->planner_options.guide,
+                  "Diffusion planner: a guidance energy NAME[:WEIGHT][,KEY=VALUE...], repeatable "
+                  "(collision, collision-official, speed, comfort, drivable; docs/guidance.md)")
+      ->expected(1)
+      ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);  // repeatable
+  cmd->add_option("--guide-scale", opt->planner_options.guide_scale,
+                  "Diffusion planner: guidance scale (multiplies every weight)")
+      ->default_val(1.0);
+  cmd->add_option("--guide-mode", opt->planner_options.guide_mode,
+                  "Diffusion planner: guidance gradient through the network or straight through x0")
+      ->check(CLI::IsMember({"network", "x0"}))
+      ->default_val("network");
+  cmd->add_flag("--no-speed-limits", [opt](std::int64_t) { opt->planner_options.use_speed_limits = false; },
+                "Diffusion planner: mask the lane speed limits from the model");
   cmd->add_option("--mode", opt->mode, "Observation model")
       ->check(CLI::IsMember({"non-reactive", "reactive"}))
       ->default_val("non-reactive");

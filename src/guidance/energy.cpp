@@ -45,6 +45,20 @@ GuidanceScene GuidanceScene::to(const torch::Device& device) const {
 
 torch::Tensor psi(const torch::Tensor& x) { return torch::expm1(x) - x; }
 
+torch::Tensor acceleration_space_gradient(const torch::Tensor& ego) {
+  TORCH_CHECK(ego.dim() == 3 && ego.size(-1) == 4,
+              "acceleration_space_gradient: ego must be [R, T, 4], got ", ego.sizes());
+  const auto t = ego.size(1);
+  auto i = torch::arange(t, ego.options());
+  auto m = (i.unsqueeze(1) - i.unsqueeze(0) + 1).clamp_min(0);  // M_ij = max(0, i - j + 1)
+  auto p = torch::matmul(m, m.transpose(0, 1));
+  p = p / p[t - 1][t - 1];  // [T, T], symmetric
+  auto xy = ego.slice(-1, 0, 2);
+  auto pxy = torch::matmul(p, xy);  // [R, T, 2]
+  auto st = xy.detach() + (pxy - pxy.detach());
+  return torch::cat({st, ego.slice(-1, 2, 4)}, -1);
+}
+
 torch::Tensor Energy::operator()(const EnergyInput& in) const {
   TORCH_CHECK(in.ego.defined() && in.ego.dim() == 3 && in.ego.size(2) == 4 && in.ego.size(1) >= 1,
               name(), " energy: ego must be [R, T, 4], got ",

@@ -169,23 +169,37 @@ model::GuidanceFn Guidance::hook(GuidanceScene scene, std::shared_ptr<GuidanceTr
       torch::NoGradGuard no_grad;
       x0 = s.denoise(s.x_t);
     }
-    auto weighted = [&](const std::vector<const Term*>& ts, const torch::Tensor& x0n) {
+    // Straight through, pace energies take their gradient in acceleration space (their position
+    // gradient sits at the last point, which the identity Jacobian would move alone); through
+    // the network the denoiser's Jacobian spreads it.
+    auto weighted = [&](const std::vector<const Term*>& ts, const torch::Tensor& x0n, bool straight) {
       auto in = input_from_metres(s.state->inverse(x0n), s.agent_rows, kNeighbors, &sc, s.t);
       torch::Tensor e = torch::zeros({rows}, x0n.options());
-      for (const auto* t : ts) e = e + t->weight * (*t->energy)(in);
+      std::optional<EnergyInput> paced;  // acceleration-space gradient for pace energies
+      for (const auto* t : ts) {
+        if (straight && t->energy->acceleration_space()) {
+          if (!paced) {
+            paced = in;
+            paced->ego = acceleration_space_gradient(in.ego);
+          }
+          e = e + t->weight * (*t->energy)(*paced);
+        } else {
+          e = e + t->weight * (*t->energy)(in);
+        }
+      }
       return e;
     };
     torch::Tensor grad = torch::zeros_like(x0);
     double energy = 0.0;
     if (!net.empty()) {
-      auto e = weighted(net, x0);
+      auto e = weighted(net, x0, false);
       energy += e.detach().mean().item<double>();
       auto g = torch::autograd::grad({e.sum()}, {x_leaf}, {}, false, false, true)[0];
       if (g.defined()) grad = grad + g;
     }
     if (!st.empty()) {
       auto x0_leaf = x0.detach().requires_grad_(true);
-      auto e = weighted(st, x0_leaf);
+      auto e = weighted(st, x0_leaf, true);
       energy += e.detach().mean().item<double>();
       auto g = torch::autograd::grad({e.sum()}, {x0_leaf}, {}, false, false, true)[0];
       if (g.defined()) grad = grad + g;

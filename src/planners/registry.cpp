@@ -9,6 +9,9 @@
 #ifdef DPLAN_HAVE_DIFFUSION  // set by src/planners/diffusion/CMakeLists.txt
 #include "dplan/planners/diffusion_planner.hpp"
 #endif
+#ifdef DPLAN_HAVE_DIFFUSION_REFINE  // both of the above
+#include "dplan/planners/diffusion_refine_planner.hpp"
+#endif
 
 namespace dplan::planners {
 
@@ -19,6 +22,9 @@ std::vector<std::string> planner_names() {
 #endif
 #ifdef DPLAN_HAVE_DIFFUSION
   names.emplace_back("diffusion");
+#endif
+#ifdef DPLAN_HAVE_DIFFUSION_REFINE
+  names.emplace_back("diffusion-refine");
 #endif
   return names;
 }
@@ -31,14 +37,26 @@ std::unique_ptr<sim::Planner> make_planner(const std::string& name, const Planne
   if (name == "pdm-closed") return std::make_unique<PdmClosedPlanner>();
 #endif
 #ifdef DPLAN_HAVE_DIFFUSION
-  if (name == "diffusion") {
+  auto diffusion_config = [&options](std::int64_t default_samples) {
     DiffusionPlannerConfig cfg;
     cfg.checkpoint = options.checkpoint;
     cfg.device = options.device;
     cfg.threads = options.threads;
-    cfg.samples = options.samples;
+    cfg.samples = options.samples > 0 ? options.samples : default_samples;
     cfg.seed = options.seed;
-    return std::make_unique<DiffusionPlanner>(cfg);
+    cfg.guide = options.guide;
+    cfg.guide_scale = options.guide_scale;
+    cfg.guide_mode = options.guide_mode;
+    cfg.use_speed_limits = options.use_speed_limits;
+    return cfg;
+  };
+  if (name == "diffusion") return std::make_unique<DiffusionPlanner>(diffusion_config(1));
+#endif
+#ifdef DPLAN_HAVE_DIFFUSION_REFINE
+  if (name == "diffusion-refine") {
+    DiffusionRefineConfig cfg;
+    cfg.diffusion = diffusion_config(cfg.diffusion.samples);
+    return std::make_unique<DiffusionRefinePlanner>(cfg);
   }
 #endif
   std::string known;

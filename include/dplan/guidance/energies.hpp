@@ -70,6 +70,7 @@ class SpeedEnergy final : public Energy {
   explicit SpeedEnergy(SpeedConfig config);
   std::string name() const override { return "speed"; }
   std::string to_string() const override;
+  bool acceleration_space() const override { return true; }
   const SpeedConfig& config() const { return config_; }
 
   /// [R] mean (longitudinal) speed of each plan row, m/s.

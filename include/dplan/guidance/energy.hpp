@@ -58,6 +58,14 @@ struct EnergyInput {
 /// an energy is exactly 0 where its constraint holds (the gradient is the paper's).
 torch::Tensor psi(const torch::Tensor& x);
 
+/// The plan [R, T, 4] unchanged in value, with the gradient g of (x, y) that flows back
+/// through it replaced by P g, P = M M^T / (M M^T)_TT, M = L L (L: the lower-triangular ones;
+/// p = M a for accelerations a): the gradient with respect to the plan's accelerations, mapped
+/// back to points. An end-point gradient becomes a smooth ramp (point i moves about
+/// 1.5 (i / T)^2 as far as the end point early on, the end point exactly as far): the speed
+/// changes gradually from the current one instead of the last point being pulled away.
+torch::Tensor acceleration_space_gradient(const torch::Tensor& ego);
+
 class Energy {
  public:
   Energy() = default;
@@ -73,6 +81,10 @@ class Energy {
   virtual bool needs_map() const { return false; }
   /// True when the energy reads the neighbours.
   virtual bool needs_neighbors() const { return false; }
+  /// True when straight-through guidance should take this energy's gradient in acceleration
+  /// space (acceleration_space_gradient): energies of the plan's overall pace, whose gradient
+  /// with respect to the points sits at the end point alone (path length telescopes).
+  virtual bool acceleration_space() const { return false; }
 
   /// [R] energies, differentiable with respect to input.ego. Checks shapes (c10::Error).
   torch::Tensor operator()(const EnergyInput& input) const;

@@ -9,6 +9,9 @@
 //   DiffusionPlanner planner(cfg);              // throws CheckpointError for a bad file
 //   sim::SimulationHistory h = sim::simulate(scenario, planner, sim_config);
 //
+// Guidance (with the guidance module built): `cfg.guide = {"collision:1", "drivable"}` or
+// planner.set_guidance({"speed:0.5,v_low=10,v_high=14"}) at run time; see docs/guidance.md.
+//
 // A plan that fails (bad input, non-finite output) becomes a braking fallback along the current
 // heading with PlanStatus::kFallback and the reason; the simulator records it and carries on.
 #pragma once
@@ -18,6 +21,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "dplan/features/feature_config.hpp"
@@ -37,6 +41,11 @@ struct DiffusionPlannerConfig {
   bool use_route = true;       ///< false: route lanes zeroed (the multi-modality experiment)
   bool use_speed_limits = true;  ///< false: lane speed limits masked from the model
   features::FeatureConfig features;
+  /// Classifier guidance: `--guide` specs ("collision:1", "speed:0.5,v_low=10,v_high=14",
+  /// "comfort", "drivable", "collision-official"); empty: unguided. Needs the guidance module.
+  std::vector<std::string> guide;
+  double guide_scale = 1.0;            ///< multiplies every energy's weight
+  std::string guide_mode = "network";  ///< "network" (through the DiT) or "x0" (straight through)
 
   void validate() const;
 };
@@ -52,6 +61,8 @@ struct DiffusionPlan {
   std::vector<geometry::Pose2> ego;              ///< [80] rear axle, world frame
   std::vector<std::vector<geometry::Pose2>> samples;  ///< [K][80] (K >= 1; samples[0] == ego)
   std::vector<sim::Prediction> predictions;      ///< the predicted neighbours (world frame)
+  /// With guidance: each term's (unweighted) energy of the driven plan (sample 0).
+  std::vector<std::pair<std::string, double>> energies;
 };
 
 /// nuPlan's transform_predictions_to_states: a world-frame trajectory starting with the current
@@ -76,7 +87,14 @@ class DiffusionPlanner final : public sim::Planner {
 
   /// Plans from features already built (ego frame given by sample.ego_pose, which must be set),
   /// at time `now_us`. Never throws for bad values: returns a plan with a non-ok status.
-  DiffusionPlan plan_sample(const features::FeatureSample& sample, std::int64_t now_us);
+  /// `map` is needed by drivable-area guidance only (without it such a plan falls back).
+  DiffusionPlan plan_sample(const features::FeatureSample& sample, std::int64_t now_us,
+                            const scenario::Map* map = nullptr);
+
+  /// Replaces the guidance (specs as DiffusionPlannerConfig::guide; empty: none). Throws
+  /// dplan::ConfigError naming the bad spec and field; the old guidance stays then.
+  void set_guidance(const std::vector<std::string>& specs, double scale = 1.0,
+                    const std::string& mode = "network");
 
   /// Re-seeds the noise generator (initialize() does this with config().seed).
   void reseed(std::uint64_t seed);

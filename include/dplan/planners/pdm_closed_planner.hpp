@@ -71,7 +71,21 @@ class PdmClosedPlanner final : public sim::Planner {
     return last_simulated_;
   }
 
+  /// Hybrid planners (diffusion-refine): instead of compute(), scores outside proposals —
+  /// rear-axle poses 0.1 s apart from the current state, world frame, at least
+  /// proposal_num_poses + 1 of them (the rest is ignored) — with PDM's LQR + bicycle
+  /// simulation and scorer, in the situation of `input` (route, drivable area and forecast
+  /// updated as compute() does). One score per proposal in [0, 1]; empty when PDM has no route
+  /// or centerline to judge by (then `why`, if given, says so). Throws dplan::Error for a
+  /// proposal with too few poses.
+  std::vector<double> score_proposals(const sim::PlannerInput& input,
+                                      const std::vector<std::vector<geometry::Pose2>>& proposals,
+                                      std::string* why = nullptr);
+
  private:
+  // Route, drivable area, forecast and (at the first call) the centerline paths for `input`;
+  // the lane the ego starts on, or nullptr with out.status / out.message set.
+  const scenario::Lane* update_context(const sim::PlannerInput& input, sim::PlannerOutput& out);
   void initialize_impl(const sim::PlannerInitialization& init) override;
   sim::PlannerOutput compute_impl(const sim::PlannerInput& input) override;
   void fallback_route(const sim::EgoDynamicState& ego);

@@ -17,8 +17,13 @@ struct PlannerOptions {
   std::string checkpoint;  ///< learned planners: the weights (empty: the shipped model)
   std::string device = "cpu";
   int threads = 1;
-  std::int64_t samples = 1;  ///< learned planners: samples per plan
+  std::int64_t samples = 0;  ///< learned planners: samples per plan (0: the planner's default)
   std::uint64_t seed = 0;    ///< learned planners: noise seed (per scenario)
+  /// Diffusion planner: guidance specs (`--guide`), their scale and mode (docs/guidance.md).
+  std::vector<std::string> guide;
+  double guide_scale = 1.0;
+  std::string guide_mode = "network";
+  bool use_speed_limits = true;  ///< diffusion planner: false masks lane speed limits
 };
 
 /// "log-replay", "constant-velocity", "idm", "pdm-closed" (and the learned planners once

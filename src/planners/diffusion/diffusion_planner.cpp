@@ -14,6 +14,10 @@
 #include "dplan/metrics/savgol.hpp"
 #include "dplan/model/checkpoint.hpp"
 #include "dplan/model/inference.hpp"
+#ifdef DPLAN_HAVE_GUIDANCE  // set by src/guidance/CMakeLists.txt
+#include "dplan/guidance/drivable_sdf.hpp"
+#include "dplan/guidance/guidance.hpp"
+#endif
 
 #ifndef DPLAN_DEFAULT_MODEL
 #define DPLAN_DEFAULT_MODEL "models/dplan-world.dpt"
@@ -68,6 +72,11 @@ void DiffusionPlannerConfig::validate() const {
   require(samples >= 1 && samples <= 256, "samples", "must be in [1, 256]");
   require(std::isfinite(temperature) && temperature >= 0.0, "temperature", "must be finite and >= 0");
   require(solver_steps >= 1 && solver_steps <= 100, "solver_steps", "must be in [1, 100]");
+#ifdef DPLAN_HAVE_GUIDANCE
+  if (!guide.empty()) (void)guidance::GuidanceConfig::from_specs(guide, guide_scale, guide_mode);
+#else
+  require(guide.empty(), "guide", "this build has no guidance module (DPLAN_SKIP_MODULES)");
+#endif
 }
 
 std::string default_checkpoint() {
@@ -151,6 +160,9 @@ struct DiffusionPlanner::Impl {
   model::DiffusionPlanner net{nullptr};
   torch::Device device{torch::kCPU};
   at::Generator generator = model::make_generator(0);
+#ifdef DPLAN_HAVE_GUIDANCE
+  std::unique_ptr<guidance::Guidance> guidance;  // null: unguided
+#endif
 };
 
 DiffusionPlanner::DiffusionPlanner(DiffusionPlannerConfig config)
@@ -168,6 +180,27 @@ DiffusionPlanner::DiffusionPlanner(DiffusionPlannerConfig config)
   impl_->net->to(impl_->device);
   if (config_.threads > 0) at::set_num_threads(config_.threads);
   reseed(config_.seed);
+  set_guidance(config_.guide, config_.guide_scale, config_.guide_mode);
+}
+
+void DiffusionPlanner::set_guidance(const std::vector<std::string>& specs, double scale,
+                                    const std::string& mode) {
+#ifdef DPLAN_HAVE_GUIDANCE
+  std::unique_ptr<guidance::Guidance> g;
+  if (!specs.empty()) {
+    g = std::make_unique<guidance::Guidance>(guidance::GuidanceConfig::from_specs(specs, scale, mode));
+  }
+  impl_->guidance = std::move(g);
+#else
+  (void)scale;
+  (void)mode;
+  if (!specs.empty()) {
+    throw ConfigError("diffusion planner", "guide", "this build has no guidance module (DPLAN_SKIP_MODULES)");
+  }
+#endif
+  config_.guide = specs;
+  config_.guide_scale = scale;
+  config_.guide_mode = mode;
 }
 
 DiffusionPlanner::~DiffusionPlanner() = default;
@@ -180,7 +213,8 @@ void DiffusionPlanner::initialize_impl(const sim::PlannerInitialization& init) {
   reseed(config_.seed);
 }
 
-DiffusionPlan DiffusionPlanner::plan_sample(const features::FeatureSample& sample, std::int64_t now_us) {
+DiffusionPlan DiffusionPlanner::plan_sample(const features::FeatureSample& sample, std::int64_t now_us,
+                                            const scenario::Map* map) {
   DiffusionPlan out;
   try {
     if (!finite_pose(sample.ego_pose)) throw Error("the sample has no ego pose");
@@ -205,8 +239,30 @@ DiffusionPlan DiffusionPlanner::plan_sample(const features::FeatureSample& sampl
     opt.samples = config_.samples;
     opt.sampler.temperature = config_.temperature;
     opt.sampler.steps = config_.solver_steps;
+#ifdef DPLAN_HAVE_GUIDANCE
+    std::optional<guidance::GuidanceScene> scene;
+    if (impl_->guidance) {
+      scene = guidance::scene_from_inputs(raw);
+      if (impl_->guidance->needs_map()) {
+        if (map == nullptr) throw Error("drivable-area guidance needs the map");
+        scene->grid = impl_->guidance->sdf_grid();
+        scene->sdf = guidance::drivable_sdf(*map, sample.ego_pose, scene->grid).to(torch::kFloat).unsqueeze(0);
+      }
+      *scene = scene->to(impl_->device);
+      opt.guidance = impl_->guidance->hook(*scene);
+    }
+#else
+    (void)map;
+#endif
     const model::PlanResult r =
         model::plan(impl_->net, impl_->checkpoint.normalization.state, in, opt, impl_->generator);
+#ifdef DPLAN_HAVE_GUIDANCE
+    if (impl_->guidance) {
+      for (const auto& e : impl_->guidance->evaluate(r.prediction.slice(0, 0, 1), *scene)) {
+        out.energies.emplace_back(e.name, e.energy[0].item<double>());
+      }
+    }
+#endif
     const torch::Tensor pred = r.prediction.to(torch::kCPU).to(torch::kDouble).contiguous();  // [K, 11, 80, 4]
     if (!torch::isfinite(pred).all().item<bool>()) throw Error("the model produced non-finite values");
     const auto k = pred.size(0);
@@ -256,7 +312,7 @@ sim::PlannerOutput DiffusionPlanner::compute_impl(const sim::PlannerInput& input
   try {
     const features::FeatureSample s =
         features::build_features(features::from_planner_input(input, init_, config_.features), config_.features);
-    plan = plan_sample(s, now.time_us);
+    plan = plan_sample(s, now.time_us, init_.map);
   } catch (const std::exception& e) {
     plan.status = sim::PlanStatus::kFallback;
     plan.message = std::string("features: ") + e.what();

@@ -4,3 +4,4 @@ target_sources(dplan_planners PRIVATE
   proposal_generator.cpp proposal_simulator.cpp comfort.cpp scorer.cpp emergency_brake.cpp)
 target_compile_definitions(dplan_planners PRIVATE DPLAN_HAVE_PDM=1)
 target_link_libraries(dplan_planners PRIVATE Eigen3::Eigen)
+set(DPLAN_HAVE_PDM ON PARENT_SCOPE)  # planners/diffusion adds diffusion-refine with it

@@ -139,9 +139,9 @@ void PdmClosedPlanner::fallback_route(const sim::EgoDynamicState& ego) {
   route_ = pdm::PdmRoute::load(*map_, ids);
 }
 
-sim::PlannerOutput PdmClosedPlanner::compute_impl(const sim::PlannerInput& input) {
+const scenario::Lane* PdmClosedPlanner::update_context(const sim::PlannerInput& input,
+                                                       sim::PlannerOutput& out) {
   const sim::EgoDynamicState& ego = input.ego();
-  sim::PlannerOutput out;
   if (iteration_ == 0) {
     if (!route_.empty())
       route_ = pdm::PdmRoute::load(
@@ -152,7 +152,7 @@ sim::PlannerOutput PdmClosedPlanner::compute_impl(const sim::PlannerInput& input
     out.status = sim::PlanStatus::kFailed;
     out.message = "pdm-closed: no route lanes to follow";
     ++iteration_;
-    return out;
+    return nullptr;
   }
   drivable_->update(ego.center(vehicle_).position(), config_.map_radius_m, route_.lane_ids);
   observation_.update(ego, vehicle_, input.detections(), input.traffic_lights, route_);
@@ -166,8 +166,40 @@ sim::PlannerOutput PdmClosedPlanner::compute_impl(const sim::PlannerInput& input
   if (paths_.empty() || paths_.front().empty()) {
     out.status = sim::PlanStatus::kFailed;
     out.message = "pdm-closed: the centerline has fewer than two points";
-    return out;
+    return nullptr;
   }
+  return lane;
+}
+
+std::vector<double> PdmClosedPlanner::score_proposals(
+    const sim::PlannerInput& input, const std::vector<std::vector<geometry::Pose2>>& proposals,
+    std::string* why) {
+  sim::PlannerOutput out;
+  if (update_context(input, out) == nullptr) {
+    if (why != nullptr) *why = out.message;
+    return {};
+  }
+  const auto n = static_cast<std::size_t>(config_.proposal_num_poses) + 1;
+  std::vector<std::vector<geometry::Pose2>> cut;
+  cut.reserve(proposals.size());
+  for (const auto& p : proposals) {
+    if (p.size() < n) {
+      throw Error("pdm-closed: a proposal to score has " + std::to_string(p.size()) +
+                  " poses, fewer than " + std::to_string(n));
+    }
+    cut.emplace_back(p.begin(), p.begin() + static_cast<std::ptrdiff_t>(n));
+  }
+  last_simulated_ = simulator_->simulate(cut, input.ego());
+  last_scores_ = scorer_.score(last_simulated_, observation_, paths_.front(), *drivable_, *map_);
+  last_best_ = pdm::argmax(last_scores_);
+  return last_scores_;
+}
+
+sim::PlannerOutput PdmClosedPlanner::compute_impl(const sim::PlannerInput& input) {
+  const sim::EgoDynamicState& ego = input.ego();
+  sim::PlannerOutput out;
+  const Lane* lane = update_context(input, out);
+  if (lane == nullptr) return out;
   idm_.update(lane->speed_limit_mps);
   generator_.generate(ego, observation_, paths_, idm_);
   last_simulated_ = simulator_->simulate(generator_.all_poses(), ego);

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <cmath>
 #include <array>
 #include <functional>
@@ -159,6 +160,32 @@ TEST(SpeedEnergy, ClosedFormAndZeroInsideTheBand) {
   EXPECT_NEAR(e(in).item<double>(), 4.0, 1e-9);
   in.ego = straight_plan(7.0);
   EXPECT_NEAR(e(in).item<double>(), 9.0, 1e-9);
+}
+
+// Straight through, guidance takes the speed energy's gradient in acceleration space: same
+// value; an end-point gradient becomes a smooth ramp that starts flat (no jump in speed).
+TEST(AccelerationSpaceGradient, KeepsTheValueAndSpreadsAnEndPointGradientSmoothly) {
+  auto ego = straight_plan(5.0).requires_grad_(true);
+  auto st = acceleration_space_gradient(ego);
+  EXPECT_EQ((st - ego).abs().max().item<double>(), 0.0);
+  auto g = torch::autograd::grad({st.select(1, 79).select(-1, 0).sum()}, {ego})[0];  // d x_80
+  // (M M^T)_{i,80} / (M M^T)_{80,80} with M_ij = max(0, i - j + 1) (1-based).
+  auto expected = [](int i) {
+    double num = 0, den = 0;
+    for (int k = 1; k <= 80; ++k) {
+      num += std::max(0, i - k + 1) * std::max(0, 80 - k + 1);
+      den += std::pow(std::max(0, 80 - k + 1), 2);
+    }
+    return num / den;
+  };
+  for (int i : {1, 10, 40, 80}) EXPECT_NEAR(g[0][i - 1][0].item<double>(), expected(i), 1e-12) << i;
+  EXPECT_NEAR(g[0][79][0].item<double>(), 1.0, 1e-12);
+  EXPECT_LT(g[0][0][0].item<double>(), 5e-4);  // flat start
+  for (int i = 1; i < 80; ++i) EXPECT_GT(g[0][i][0].item<double>(), g[0][i - 1][0].item<double>());
+  EXPECT_EQ(g.select(-1, 1).abs().max().item<double>(), 0.0);
+  EXPECT_EQ(g.slice(-1, 2).abs().max().item<double>(), 0.0);
+  EXPECT_TRUE(SpeedEnergy(SpeedConfig{}).acceleration_space());
+  EXPECT_FALSE(ComfortEnergy(ComfortConfig{}).acceleration_space());
 }
 
 TEST(SpeedEnergy, GradientMatchesFiniteDifferences) {

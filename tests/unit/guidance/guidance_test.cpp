@@ -171,20 +171,22 @@ TEST(GuidanceMechanism, TheX0UpdateInBothModesMatchesItsClosedForm) {
   auto x = g.sde.alpha(t) * g.mu + g.sde.sigma(t) * torch::randn(g.mu.sizes(), model::make_generator(1)).to(torch::kDouble);
   auto x0_hat = g.denoise(x, t);
   // dE/dx0 (normalized) directly.
-  auto dE = [&](const torch::Tensor& x0) {
+  // Straight through, the speed energy's gradient is taken in acceleration space.
+  auto dE = [&](const torch::Tensor& x0, bool acceleration_space) {
     auto leaf = x0.detach().clone().requires_grad_(true);
     auto metres = st.inverse(leaf);
     SpeedEnergy speed(SpeedConfig{10.0, 14.0, 0.1});
-    auto e = speed({metres.select(1, 0).slice(1, 1), {}, nullptr, t});
+    auto ego = metres.select(1, 0).slice(1, 1);
+    auto e = speed({acceleration_space ? acceleration_space_gradient(ego) : ego, {}, nullptr, t});
     auto grad = torch::autograd::grad({e.sum()}, {leaf})[0];
     grad.select(2, 0).zero_();
     return grad;
   };
   const double a = g.sde.alpha(t), s = g.sde.sigma(t);
-  auto g_x0 = dE(x0_hat);
+  auto g_x0 = dE(x0_hat, true);
   // Through the network: the denoiser's Jacobian J = alpha Sigma M^-1 is symmetric, so
   // dE/dx_t = J dE/dx0 = (x0_hat(x + g_x0) - x0_hat(x)).
-  auto g_xt = g.denoise(x + g_x0, t) - g.denoise(x, t);
+  auto g_xt = g.denoise(x + dE(x0_hat, false), t) - g.denoise(x, t);
   g_xt.select(2, 0).zero_();
   for (auto mode : {GuidanceMode::kStraightThrough, GuidanceMode::kThroughNetwork}) {
     GuidanceConfig c = GuidanceConfig::from_specs({"speed"}, scale, mode == GuidanceMode::kThroughNetwork ? "network" : "x0");

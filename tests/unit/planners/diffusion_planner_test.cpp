@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 
@@ -12,6 +13,7 @@
 #include "dplan/features/feature_input.hpp"
 #include "dplan/model/checkpoint.hpp"
 #include "dplan/planners/diffusion_planner.hpp"
+#include "dplan/planners/diffusion_refine_planner.hpp"
 #include "dplan/planners/registry.hpp"
 #include "dplan/sim/simulator.hpp"
 #include "unit/features/test_scenes.hpp"
@@ -178,6 +180,87 @@ TEST_F(DiffusionPlannerTest, BadCheckpointsAreClearErrors) {
   c = config();
   c.samples = 0;
   EXPECT_THROW(DiffusionPlanner{c}, ConfigError);
+}
+
+
+#ifdef DPLAN_HAVE_GUIDANCE
+// Guidance wired into the planner: the speed energy of the driven plan falls against the
+// unguided plan from the same noise; drivable-area guidance needs the map; bad specs are clear
+// errors that leave the old guidance in place.
+TEST_F(DiffusionPlannerTest, GuidanceLowersItsEnergyAndNeedsTheMapForTheDrivableArea) {
+  const scenario::Scenario sc = test::long_scenario("dp-guide", 120);
+  const features::FeatureConfig fc;
+  const auto sample = features::build_features(features::from_scenario(sc, 30, false, fc), fc);
+  DiffusionPlannerConfig c = config();
+  c.guide = {"speed:1,v_low=30,v_high=32,mode=x0,t_max=1"};  // far above what it plans
+  c.guide_scale = 4.0;
+  DiffusionPlanner guided(c);
+  const DiffusionPlan g = guided.plan_sample(sample, 3'000'000, &sc.map);
+  ASSERT_EQ(g.status, sim::PlanStatus::kOk) << g.message;
+  ASSERT_EQ(g.energies.size(), 1u);
+  // The same spec with weight 0 measures the unguided plan from the same seed.
+  c.guide = {"speed:0,v_low=30,v_high=32,mode=x0,t_max=1"};
+  DiffusionPlanner unguided(c);
+  const DiffusionPlan u = unguided.plan_sample(sample, 3'000'000, &sc.map);
+  ASSERT_EQ(u.energies.size(), 1u);
+  EXPECT_GT(u.energies[0].second, 0.0);
+  EXPECT_LT(g.energies[0].second, 0.9 * u.energies[0].second);
+
+  guided.set_guidance({"drivable"});
+  const DiffusionPlan no_map = guided.plan_sample(sample, 3'000'000);
+  EXPECT_EQ(no_map.status, sim::PlanStatus::kFallback);
+  EXPECT_NE(no_map.message.find("map"), std::string::npos) << no_map.message;
+  const DiffusionPlan with_map = guided.plan_sample(sample, 3'000'000, &sc.map);
+  EXPECT_EQ(with_map.status, sim::PlanStatus::kOk) << with_map.message;
+
+  EXPECT_THROW(guided.set_guidance({"speed,v_lo=3"}), ConfigError);
+  EXPECT_EQ(guided.config().guide, std::vector<std::string>{"drivable"});
+  c.guide = {"nonsense"};
+  EXPECT_THROW(DiffusionPlanner{c}, ConfigError);
+}
+#endif
+
+TEST(ShiftLaterally, BlendsTheOffsetInAlongTheLeftNormal) {
+  std::vector<geometry::Pose2> poses;
+  for (int i = 0; i < 80; ++i) poses.push_back({0.0, 0.1 * (i + 1), M_PI / 2});  // along +y
+  const auto shifted = shift_laterally(poses, 1.0, 2.0);
+  // Heading +y: the left normal is -x. Half way through the blend the smoothstep is 1/2.
+  EXPECT_NEAR(shifted[9].x, -0.5, 1e-12);
+  EXPECT_NEAR(shifted[19].x, -1.0, 1e-12);
+  EXPECT_NEAR(shifted[79].x, -1.0, 1e-12);
+  EXPECT_NEAR(shifted[0].x, -(0.05 * 0.05 * (3 - 0.1)), 1e-12);
+  for (std::size_t i = 0; i < poses.size(); ++i) EXPECT_EQ(shifted[i].y, poses[i].y);
+  EXPECT_EQ(shift_laterally(poses, 0.0, 2.0)[40].x, 0.0);
+}
+
+// diffusion-refine: every candidate (K samples x 3 offsets) is scored by PDM's scorer and the
+// best is driven; a whole simulation stays finite and ok.
+TEST_F(DiffusionPlannerTest, RefineScoresEveryCandidateAndDrivesTheBest) {
+  const scenario::Scenario sc = test::long_scenario("dp-refine", 100);
+  DiffusionRefineConfig rc;
+  rc.diffusion = config();
+  rc.diffusion.samples = 4;
+  DiffusionRefinePlanner planner(rc);
+  EXPECT_EQ(planner.name(), "diffusion-refine");
+  sim::SimulationConfig cfg;
+  cfg.record_plans = true;
+  const sim::SimulationHistory h = sim::simulate(sc, planner, cfg);
+  ASSERT_GT(h.num_iterations(), 30u);
+  for (std::size_t i = 0; i < h.plan_status.size(); ++i) {
+    EXPECT_EQ(h.plan_status[i], sim::PlanStatus::kOk) << i << ": " << h.plan_messages[i];
+  }
+  for (const auto& p : h.plans) EXPECT_TRUE(finite(p.trajectory));
+  ASSERT_EQ(planner.last_scores().size(), 12u);
+  const auto& s = planner.last_scores();
+  EXPECT_EQ(planner.last_choice(),
+            static_cast<std::size_t>(std::max_element(s.begin(), s.end()) - s.begin()));
+  for (double v : s) EXPECT_TRUE(v >= 0.0 && v <= 1.0) << v;
+
+  PlannerOptions o;
+  o.checkpoint = checkpoint_.string();
+  EXPECT_EQ(make_planner("diffusion-refine", o)->name(), "diffusion-refine");
+  rc.lateral_offsets_m = {};
+  EXPECT_THROW(DiffusionRefinePlanner{rc}, ConfigError);
 }
 
 }  // namespace
