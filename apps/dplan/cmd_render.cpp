@@ -125,7 +125,8 @@ int run_render(const RenderCliOptions& opt) {
                         fmt::format("the run simulated steps {} to {}", h.start_step,
                                     h.start_step + h.ego.size() - 1));
     scene = viz::scene_at_iteration(sc, h, it);
-    scene.subtitle = viz::read_run_summary(opt.run).label() + ", " + scene.subtitle;
+    scene.subtitle = fmt::format("{}, iteration {} of {}", viz::read_run_summary(opt.run).label(),
+                                 it, h.ego.size() - 1);
   } else {
     const std::size_t k = opt.step >= 0 ? static_cast<std::size_t>(opt.step)
                                         : static_cast<std::size_t>(std::max(0, sc.current_step));
