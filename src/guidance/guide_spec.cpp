@@ -101,6 +101,17 @@ GuideSpec parse_guide_spec(const std::string& text) {
     spec.t_max = 0.1;
     spec.mode = GuidanceMode::kStraightThrough;
   }
+  // Default weights (and a mode) per energy, calibrated on the shipped model (docs/guidance.md):
+  // the energies have different units and scales. The speed energy's gradient acts through the
+  // mean over 80 points and needs the straight-through estimator (through the network the
+  // denoiser's prior pulls the pace back); the comfort energy, squared jerk excesses in the
+  // hundreds, overshoots beyond about 0.1.
+  if (spec.name == "speed") {
+    spec.weight = 1000.0;
+    spec.mode = GuidanceMode::kStraightThrough;
+  } else if (spec.name == "comfort") {
+    spec.weight = 0.1;
+  }
   std::set<std::string> seen;
   if (head.size() == 2) {
     spec.weight = number(head[1], origin, "weight");

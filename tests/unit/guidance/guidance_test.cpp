@@ -29,9 +29,16 @@ TEST(GuideSpec, ParsesNamesWeightsParametersWindowsAndModes) {
   EXPECT_DOUBLE_EQ(s.params.at("v_low"), 10.0);
   EXPECT_DOUBLE_EQ(s.params.at("v_high"), 14.0);
   EXPECT_FALSE(s.t_max.has_value());
+  // Calibrated per-energy defaults: comfort 0.1; speed 1000, straight through.
   auto c = parse_guide_spec("comfort");
-  EXPECT_DOUBLE_EQ(c.weight, 1.0);
+  EXPECT_DOUBLE_EQ(c.weight, 0.1);
   EXPECT_TRUE(c.params.empty());
+  EXPECT_FALSE(c.mode.has_value());
+  auto v = parse_guide_spec("speed");
+  EXPECT_DOUBLE_EQ(v.weight, 1000.0);
+  EXPECT_EQ(*v.mode, GuidanceMode::kStraightThrough);
+  EXPECT_EQ(*parse_guide_spec("speed:3,mode=network").mode, GuidanceMode::kThroughNetwork);
+  EXPECT_DOUBLE_EQ(parse_guide_spec("collision").weight, 1.0);
   auto d = parse_guide_spec("drivable, omega_d=2 ,t_min=0.01,t_max=0.4,mode=x0");
   EXPECT_DOUBLE_EQ(d.params.at("omega_d"), 2.0);
   EXPECT_DOUBLE_EQ(*d.t_min, 0.01);
@@ -189,7 +196,8 @@ TEST(GuidanceMechanism, TheX0UpdateInBothModesMatchesItsClosedForm) {
   auto g_xt = g.denoise(x + dE(x0_hat, false), t) - g.denoise(x, t);
   g_xt.select(2, 0).zero_();
   for (auto mode : {GuidanceMode::kStraightThrough, GuidanceMode::kThroughNetwork}) {
-    GuidanceConfig c = GuidanceConfig::from_specs({"speed"}, scale, mode == GuidanceMode::kThroughNetwork ? "network" : "x0");
+    GuidanceConfig c = GuidanceConfig::from_specs({"speed:1"}, scale, "network");
+    c.energies[0].mode = mode;
     Guidance guidance(c);
     auto out = guidance.hook(GuidanceScene{})(step_for(g, x, t, 0, st));
     auto grad = mode == GuidanceMode::kStraightThrough ? g_x0 : g_xt;
@@ -225,7 +233,7 @@ TEST(GuidanceMechanism, GuidedSamplingLowersTheFinalEnergyInBothModes) {
   // last point only, which the prior then mostly undoes; it also needs the late window (the
   // official one): early on the true Jacobian is far from the identity.
   for (const auto& [spec, ratio] : std::vector<std::pair<const char*, double>>{
-           {"speed", 0.25}, {"speed:4,mode=x0,t_max=0.1", 0.95}}) {
+           {"speed:1,mode=network", 0.25}, {"speed:4,mode=x0,t_max=0.1", 0.95}}) {
     Guidance guidance(GuidanceConfig::from_specs({spec}, 1.0, "network"));
     auto trace = std::make_shared<GuidanceTrace>();
     auto x0 = sample(g, noise, guidance.hook(GuidanceScene{}, trace));
@@ -242,7 +250,7 @@ TEST(GuidanceMechanism, RowsAreIndependent) {
   Gaussian g;
   g.mu = plan_mean({6.0, 7.0, 18.0, 3.0});
   auto noise = torch::randn({4, 1, 80, 4}, model::make_generator(4)).to(torch::kDouble);
-  Guidance guidance(GuidanceConfig::from_specs({"speed:2"}));
+  Guidance guidance(GuidanceConfig::from_specs({"speed:2,mode=network"}));
   auto all = sample(g, noise, guidance.hook(GuidanceScene{}));
   for (std::int64_t r = 0; r < 4; ++r) {
     Gaussian one = g;
