@@ -1,2 +1,4 @@
-dplan_add_test(cli_test SOURCES integration/cli_test.cpp LIBS dplan_scenario LABELS integration)
-add_dependencies(cli_test dplan)
+if(TARGET dplan)
+  dplan_add_test(cli_test SOURCES integration/cli_test.cpp LIBS dplan_scenario LABELS integration)
+  add_dependencies(cli_test dplan)
+endif()
