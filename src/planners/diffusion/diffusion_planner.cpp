@@ -1,5 +1,7 @@
 #include "dplan/planners/diffusion_planner.hpp"
 
+#include <fmt/format.h>
+
 #include <torch/torch.h>
 
 #include <algorithm>
@@ -285,6 +287,23 @@ DiffusionPlan DiffusionPlanner::plan_sample(const features::FeatureSample& sampl
       out.samples.push_back(std::move(poses));
     }
     out.ego = out.samples.front();
+    // A finite plan can still be absurd (guidance that diverged: steps of kilometres, which the
+    // tracker followed to simulated speeds of 1e9 m/s). Nothing drives 500 m in 0.1 s; the bound
+    // is loose so that an untrained model's jumpy plans (tens of metres per step) still pass.
+    {
+      geometry::Pose2 prev{0.0, 0.0, 0.0};
+      for (int64_t i = 0; i < len; ++i) {
+        const double x = acc[0][0][i][0], y = acc[0][0][i][1];
+        const double step = std::hypot(x - prev.x, y - prev.y);
+        if (step > 500.0) {
+          throw Error(fmt::format("the plan is not dynamically sane: it moves {:.1f} m between "
+                                  "{:.1f} s and {:.1f} s",
+                                  step, 0.1 * static_cast<double>(i),
+                                  0.1 * static_cast<double>(i + 1)));
+        }
+        prev = {x, y, 0.0};
+      }
+    }
     // Neighbour rows 1..10 are feature rows 0..9 (the nearest agents); rows of missing
     // neighbours come back as zeros and are skipped.
     for (int64_t a = 1; a < agents; ++a) {
