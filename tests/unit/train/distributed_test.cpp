@@ -7,6 +7,7 @@
 #include <torch/torch.h>
 #include <unistd.h>
 
+#include <mutex>
 #include <random>
 #include <thread>
 
@@ -32,11 +33,19 @@ struct Net : torch::nn::Module {
 
 // Three AdamW steps on a fixed data set, each rank using its shard of every global batch.
 std::vector<torch::Tensor> train(DistributedContext& dist) {
-  auto net = std::make_shared<Net>();
+  // The ranks are threads of one process sharing the global generator: seeding and drawing
+  // must not interleave (a race that made the ranks' initial weights differ now and then).
+  static std::mutex rng_mutex;
+  std::shared_ptr<Net> net;
+  torch::Tensor x, y;
+  {
+    std::lock_guard<std::mutex> lock(rng_mutex);
+    net = std::make_shared<Net>();
+    torch::manual_seed(5);
+    x = torch::randn({8, 6});
+    y = torch::randn({8, 2});
+  }
   torch::optim::AdamW opt(net->parameters(), torch::optim::AdamWOptions(1e-2).weight_decay(0.01));
-  torch::manual_seed(5);
-  const auto x = torch::randn({8, 6});
-  const auto y = torch::randn({8, 2});
   const int64_t shard = 8 / dist.world_size();
   for (int step = 0; step < 3; ++step) {
     opt.zero_grad();
