@@ -19,6 +19,7 @@
 #include "dplan/planners/registry.hpp"
 #include "dplan/sim/simulator.hpp"
 #include "support/test_support.hpp"
+#include "unit/features/test_scenes.hpp"
 #ifdef DPLAN_HAVE_DIFFUSION
 #include "dplan/model/checkpoint.hpp"
 #include "dplan/model/normalizer.hpp"
@@ -31,25 +32,8 @@ namespace fs = std::filesystem;
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-// The shared test scenario stretched to 60 steps (the ego at 10 m/s along y = 0).
-scenario::Scenario base_scenario(const std::string& id) {
-  scenario::Scenario sc = test::make_test_scenario(id);
-  const std::size_t n = 60;
-  sc.timestamps_us.resize(n);
-  sc.ego.states.resize(n);
-  for (auto& t : sc.tracks) t.states.resize(n);
-  for (std::size_t t = 0; t < n; ++t) {
-    sc.timestamps_us[t] = static_cast<std::int64_t>(t) * 100000;
-    auto& e = sc.ego.states[t];
-    e = sc.ego.states[0];
-    e.x = 10.0 + static_cast<double>(t);
-    e.valid = true;
-    sc.tracks[0].states[t] = {40.0 + 0.8 * static_cast<double>(t), 0.0, 0.0, 8.0, 0.0, 4.5, 1.9, 1.5, true};
-    sc.tracks[1].states[t] = {150.0, 1.0, 0.0, 0.0, 0.0, 0.5, 0.5, 0.8, true};
-  }
-  sc.traffic_lights[0].states.resize(n, scenario::TrafficLightState::kGreen);
-  return sc;
-}
+// The shared test scene stretched to 60 steps (the ego at 10 m/s along y = 0, a lead, a cone).
+scenario::Scenario base_scenario(const std::string& id) { return test::long_scenario(id, 60); }
 
 scenario::Track vehicle(scenario::ElementId id) {
   scenario::Track t;
@@ -136,7 +120,8 @@ class Robustness : public ::testing::TestWithParam<std::string> {
       static const fs::path path = [] {
         const fs::path p = fs::temp_directory_path() / "dplan-robustness-tiny.dpt";
         model::DiffusionPlanner net(model::ModelConfig::named("tiny"), 5);
-        model::save_checkpoint(model::Checkpoint::from_model(net, model::Normalization::official()), p);
+        model::save_checkpoint(model::Checkpoint::from_model(net, model::Normalization::official()),
+                               p);
         return p;
       }();
       o.checkpoint = path.string();
@@ -186,7 +171,8 @@ TEST(RobustnessStart, ANonFiniteEgoStartIsAClearError) {
 INSTANTIATE_TEST_SUITE_P(EveryPlanner, Robustness, ::testing::ValuesIn(planner_names()),
                          [](const auto& info) {
                            std::string n = info.param;
-                           for (char& c : n) c = std::isalnum(static_cast<unsigned char>(c)) ? c : '_';
+                           for (char& c : n)
+                             c = std::isalnum(static_cast<unsigned char>(c)) ? c : '_';
                            return n;
                          });
 
