@@ -11,9 +11,9 @@
 #include <chrono>
 #include <ctime>
 #include <iostream>
+#include <nlohmann/json.hpp>
 #include <numeric>
 #include <optional>
-#include <nlohmann/json.hpp>
 #include <vector>
 
 #include "commands.hpp"
@@ -107,8 +107,8 @@ model::ModelInputs load_scene(const BenchOptions& o, const model::ModelConfig& c
   if (o.scene == "typical")
     return model::synthetic_inputs(cfg, model::SyntheticScene::typical(), gen);
   const auto npz = io::read_npz(o.scene);
-  const bool batched = npz.count("ego_current_state") &&
-                       npz.at("ego_current_state").shape.size() == 2;
+  const bool batched =
+      npz.count("ego_current_state") && npz.at("ego_current_state").shape.size() == 2;
   auto in = model::ModelInputs::from_npz(npz, o.scene, cfg, batched);
   return in.index_select(torch::tensor({0}));
 }
@@ -212,9 +212,12 @@ int run_bench_plan(const BenchOptions& o) {
     j["guide_mode"] = o.guide_mode;
     j["config"] = cfg.name;
     j["parameters"] = net->parameter_count();
-    j["scene"] = {{"source", o.scene},         {"agents", counts.agents},
-                  {"static_objects", counts.statics}, {"lanes", counts.lanes},
-                  {"predicted_neighbors", counts.neighbors}, {"route", counts.route}};
+    j["scene"] = {{"source", o.scene},
+                  {"agents", counts.agents},
+                  {"static_objects", counts.statics},
+                  {"lanes", counts.lanes},
+                  {"predicted_neighbors", counts.neighbors},
+                  {"route", counts.route}};
     j["linear_kernel"] = model::linear_kernel_isa();
     j["torch"] = TORCH_VERSION;
     std::cout << j.dump(2) << '\n';
@@ -223,9 +226,10 @@ int run_bench_plan(const BenchOptions& o) {
   if (!o.guide.empty()) {
     std::string specs;
     for (const auto& g : o.guide) specs += (specs.empty() ? "" : " ") + g;
-    std::cout << fmt::format("guidance: {} (scale {}, mode {}); the floors count the unguided "
-                             "plan's operations\n",
-                             specs, o.guide_scale, o.guide_mode);
+    std::cout << fmt::format(
+        "guidance: {} (scale {}, mode {}); the floors count the unguided "
+        "plan's operations\n",
+        specs, o.guide_scale, o.guide_mode);
   }
   std::cout << fmt::format(
       "plan ({} config, {} sample(s), {} thread(s), scene {}: {} agents, {} static, {} lanes)\n"
@@ -248,8 +252,9 @@ void register_bench(CLI::App& app, Action& action) {
   cmd->require_subcommand(1);
   auto* p = cmd->add_subcommand(
       "plan", "Latency of one plan (normalization, encoder, DPM-Solver++ with 11 DiT calls)");
-  p->add_option("--checkpoint", opt->checkpoint, "Weights (.dpt or official .npz); default: "
-                                                 "randomly initialized");
+  p->add_option("--checkpoint", opt->checkpoint,
+                "Weights (.dpt or official .npz); default: "
+                "randomly initialized");
   p->add_option("--config", opt->config, "Model config without a checkpoint (paper, small, tiny)");
   p->add_option("--samples", opt->samples, "K samples per plan, one batch")
       ->check(CLI::PositiveNumber);

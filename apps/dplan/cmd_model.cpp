@@ -52,8 +52,7 @@ int run_probe(const ModelOptions& o) {
     torch::NoGradGuard no_grad;
     out.emplace("encoding", model::to_npy(net->encode(in).encoding));
     const bool has_x = npz.count("x_t") > 0, has_t = npz.count("t") > 0;
-    if (has_x != has_t)
-      throw DataError(o.inputs, has_x ? "t" : "x_t", "x_t and t go together");
+    if (has_x != has_t) throw DataError(o.inputs, has_x ? "t" : "x_t", "x_t and t go together");
     if (has_x) {
       auto x_t = required_shape(npz, o.inputs, "x_t", {b, p, cfg.state_len(), 4});
       auto t = required_shape(npz, o.inputs, "t", {b});
@@ -94,8 +93,8 @@ int run_info(const ModelOptions& o) {
     if (kv.key().rfind("encoder.", 0) == 0) encoder += kv.value().numel();
   const auto total = net->parameter_count();
   std::cout << cfg.to_string() << '\n';
-  std::cout << fmt::format("{} parameters (encoder {}, decoder {}) in {} tensors\n",
-                           grouped(total), grouped(encoder), grouped(total - encoder),
+  std::cout << fmt::format("{} parameters (encoder {}, decoder {}) in {} tensors\n", grouped(total),
+                           grouped(encoder), grouped(total - encoder),
                            net->named_parameters().size());
   if (o.keys) {
     for (const auto& kv : net->named_parameters())
@@ -114,11 +113,11 @@ void register_model(CLI::App& app, Action& action) {
       "Run the network on official inputs and write its outputs (compare with a Python run): "
       "encoding [B,107,D]; with x_t [B,11,81,4] and t [B], x0_at_t; with noise [B,11,80,4], "
       "prediction (metres) from x_T = temperature * noise");
-  probe->add_option("--weights", opt->weights, "Official-key .npz or dplan checkpoint")
-      ->required();
-  probe->add_option("--inputs", opt->inputs,
-                    ".npz with the official input keys in raw metric units, leading batch B; "
-                    "optional noise, x_t and t (normalized space)")
+  probe->add_option("--weights", opt->weights, "Official-key .npz or dplan checkpoint")->required();
+  probe
+      ->add_option("--inputs", opt->inputs,
+                   ".npz with the official input keys in raw metric units, leading batch B; "
+                   "optional noise, x_t and t (normalized space)")
       ->required();
   probe->add_option("--out", opt->out, ".npz to write")->required();
   probe->add_option("--temperature", opt->temperature, "x_T = temperature * noise (0.5)");

@@ -39,8 +39,8 @@ struct PlanCmdOptions {
   std::string out;
 };
 
-json poses_json(const std::vector<geometry::Pose2>& poses, const std::vector<std::int64_t>& times_us,
-                std::int64_t now_us) {
+json poses_json(const std::vector<geometry::Pose2>& poses,
+                const std::vector<std::int64_t>& times_us, std::int64_t now_us) {
   json a = json::array();
   for (std::size_t i = 0; i < poses.size(); ++i) {
     a.push_back({{"t", std::round(static_cast<double>(times_us[i] - now_us) * 1e-3) * 1e-3},
@@ -56,8 +56,9 @@ int run_plan(const PlanCmdOptions& o) {
   const scenario::Scenario sc = store.load(o.scenario);
   const int step = o.step >= 0 ? o.step : sc.current_step;
   if (step < 0 || static_cast<std::size_t>(step) >= sc.num_steps()) {
-    throw ConfigError("command line", "--step",
-                      fmt::format("step {} is outside the scenario's {} steps", step, sc.num_steps()));
+    throw ConfigError(
+        "command line", "--step",
+        fmt::format("step {} is outside the scenario's {} steps", step, sc.num_steps()));
   }
   planners::DiffusionPlannerConfig cfg;
   cfg.checkpoint = o.checkpoint;
@@ -72,23 +73,27 @@ int run_plan(const PlanCmdOptions& o) {
   cfg.guide_mode = o.guide_mode;
   planners::DiffusionPlanner planner(cfg);
 
-  const features::FeatureSample sample =
-      features::build_features(features::from_scenario(sc, static_cast<std::size_t>(step), false, cfg.features),
-                               cfg.features);
+  const features::FeatureSample sample = features::build_features(
+      features::from_scenario(sc, static_cast<std::size_t>(step), false, cfg.features),
+      cfg.features);
   const std::int64_t now_us = sc.timestamps_us[static_cast<std::size_t>(step)];
   const planners::DiffusionPlan plan = planner.plan_sample(sample, now_us, &sc.map);
 
-  json out = {{"scenario", sc.id},
-              {"step", step},
-              {"time_us", now_us},
-              {"checkpoint", planner.config().checkpoint},
-              {"status", sim::to_string(plan.status)},
-              {"message", plan.message},
-              {"ego_pose", {{"x", sample.ego_pose.x}, {"y", sample.ego_pose.y}, {"heading", sample.ego_pose.heading}}}};
+  json out = {
+      {"scenario", sc.id},
+      {"step", step},
+      {"time_us", now_us},
+      {"checkpoint", planner.config().checkpoint},
+      {"status", sim::to_string(plan.status)},
+      {"message", plan.message},
+      {"ego_pose",
+       {{"x", sample.ego_pose.x}, {"y", sample.ego_pose.y}, {"heading", sample.ego_pose.heading}}}};
   if (!o.guide.empty()) {
     json energies = json::object();
     for (const auto& [name, value] : plan.energies) energies[name] = value;
-    out["guidance"] = {{"guide", o.guide}, {"scale", o.guide_scale}, {"mode", o.guide_mode},
+    out["guidance"] = {{"guide", o.guide},
+                       {"scale", o.guide_scale},
+                       {"mode", o.guide_mode},
                        {"energies", energies}};
   }
   if (plan.status == sim::PlanStatus::kOk) {
@@ -96,7 +101,9 @@ int run_plan(const PlanCmdOptions& o) {
     std::vector<sim::EgoDynamicState> history;
     for (int k = std::max(0, step - 21); k <= step; ++k) {
       const auto& s = sc.ego.states[static_cast<std::size_t>(k)];
-      if (s.valid) history.push_back(sim::EgoDynamicState::from_log(s, sc.timestamps_us[static_cast<std::size_t>(k)]));
+      if (s.valid)
+        history.push_back(
+            sim::EgoDynamicState::from_log(s, sc.timestamps_us[static_cast<std::size_t>(k)]));
     }
     const sim::Trajectory traj = planners::trajectory_from_poses(plan.ego, history, sc.dt_s);
     json ego = json::array();
@@ -112,7 +119,8 @@ int run_plan(const PlanCmdOptions& o) {
     out["ego"] = ego;
     json nb = json::array();
     for (const auto& p : plan.predictions) {
-      nb.push_back({{"track_id", p.track_id}, {"trajectory", poses_json(p.poses, p.times_us, now_us)}});
+      nb.push_back(
+          {{"track_id", p.track_id}, {"trajectory", poses_json(p.poses, p.times_us, now_us)}});
     }
     out["neighbors"] = nb;
     if (plan.samples.size() > 1) {
@@ -135,7 +143,8 @@ int run_plan(const PlanCmdOptions& o) {
 void register_plan(CLI::App& app, Action& action) {
   auto opt = std::make_shared<PlanCmdOptions>();
   auto* cmd = app.add_subcommand("plan", "One Diffusion Planner plan for a scenario step (JSON)");
-  cmd->add_option("--checkpoint", opt->checkpoint, "Weights (.dpt or official .npz); default: the shipped model");
+  cmd->add_option("--checkpoint", opt->checkpoint,
+                  "Weights (.dpt or official .npz); default: the shipped model");
   cmd->add_option("--store", opt->store, "Scenario store")->required();
   cmd->add_option("--scenario", opt->scenario, "Scenario id")->required();
   cmd->add_option("--step", opt->step, "Scenario step (default: the scenario's current step)");
@@ -145,7 +154,8 @@ void register_plan(CLI::App& app, Action& action) {
   cmd->add_option("--seed", opt->seed, "Noise seed");
   cmd->add_option("--threads", opt->threads, "Intra-op threads")->check(CLI::PositiveNumber);
   cmd->add_flag("--no-route", opt->no_route, "Hide the route lanes from the model");
-  cmd->add_flag("--no-speed-limits", opt->no_speed_limits, "Mask the lane speed limits from the model");
+  cmd->add_flag("--no-speed-limits", opt->no_speed_limits,
+                "Mask the lane speed limits from the model");
   cmd->add_option("--guide", opt->guide,
                   "Guidance energy NAME[:WEIGHT][,KEY=VALUE...], repeatable (collision, "
                   "collision-official, speed, comfort, drivable; docs/guidance.md)")

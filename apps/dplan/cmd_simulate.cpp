@@ -347,8 +347,9 @@ void register_simulate(CLI::App& app, Action& action) {
                   "Diffusion planner: guidance gradient through the network or straight through x0")
       ->check(CLI::IsMember({"network", "x0"}))
       ->default_val("network");
-  cmd->add_flag("--no-speed-limits", [opt](std::int64_t) { opt->planner_options.use_speed_limits = false; },
-                "Diffusion planner: mask the lane speed limits from the model");
+  cmd->add_flag(
+      "--no-speed-limits", [opt](std::int64_t) { opt->planner_options.use_speed_limits = false; },
+      "Diffusion planner: mask the lane speed limits from the model");
   cmd->add_option("--mode", opt->mode, "Observation model")
       ->check(CLI::IsMember({"non-reactive", "reactive"}))
       ->default_val("non-reactive");

@@ -89,9 +89,9 @@ class SpeedEnergy final : public Energy {
 /// 2); E = mean over steps of max(|j_lon| - j_max, 0)^2 + mean of max(|a_lat| - a_lat_max, 0)^2.
 /// Only the excess over each bound counts.
 struct ComfortConfig {
-  double j_max_mps3 = 4.13;       ///< nuPlan's max_abs_lon_jerk
-  double a_lat_max_mps2 = 4.89;   ///< nuPlan's max_abs_lat_accel
-  double lat_weight = 1.0;        ///< weight of the lateral term (0: jerk only)
+  double j_max_mps3 = 4.13;      ///< nuPlan's max_abs_lon_jerk
+  double a_lat_max_mps2 = 4.89;  ///< nuPlan's max_abs_lat_accel
+  double lat_weight = 1.0;       ///< weight of the lateral term (0: jerk only)
   double dt_s = 0.1;
 
   void validate() const;
@@ -123,7 +123,7 @@ class ComfortEnergy final : public Energy {
 struct DrivableConfig {
   double omega_d = 1.0;  ///< per metre
   EgoShape ego;
-  SdfGrid grid;          ///< where the field is computed (ego frame), see drivable_sdf.hpp
+  SdfGrid grid;  ///< where the field is computed (ego frame), see drivable_sdf.hpp
 
   void validate() const;
 };

@@ -32,8 +32,8 @@ struct SdfGrid {
 struct GuidanceScene {
   torch::Tensor neighbor_size;   ///< [R, N, 2] length, width of the neighbours now, metres
   torch::Tensor neighbor_valid;  ///< [R, N] bool: the neighbour is present now
-  torch::Tensor sdf;             ///< [R, H, W] signed distance to the drivable area, metres, > 0 outside
-  SdfGrid grid;                  ///< geometry of `sdf`
+  torch::Tensor sdf;  ///< [R, H, W] signed distance to the drivable area, metres, > 0 outside
+  SdfGrid grid;       ///< geometry of `sdf`
 
   /// Rows (the first dimension of whichever tensor is defined; 0 if none).
   std::int64_t rows() const;

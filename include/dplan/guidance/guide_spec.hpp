@@ -30,8 +30,8 @@ GuidanceMode parse_mode(const std::string& text, const std::string& origin,
                         const std::string& field);
 
 struct GuideSpec {
-  std::string text;    ///< as given (for messages)
-  std::string name;    ///< one of energy_names()
+  std::string text;  ///< as given (for messages)
+  std::string name;  ///< one of energy_names()
   double weight = 1.0;
   std::map<std::string, double> params;  ///< energy parameters (validated by make_energy)
   std::optional<double> t_min;           ///< active for t_min < t <= t_max

@@ -17,20 +17,20 @@
 namespace dplan::model {
 
 struct SceneCounts {
-  std::int64_t agents = 0;      ///< valid neighbour histories (of 32)
-  std::int64_t statics = 0;     ///< valid static objects (of 5)
-  std::int64_t lanes = 0;       ///< valid lanes (of 70)
-  std::int64_t neighbors = 0;   ///< predicted neighbours with a current state (of 10)
-  bool route = true;            ///< the route is not empty
+  std::int64_t agents = 0;     ///< valid neighbour histories (of 32)
+  std::int64_t statics = 0;    ///< valid static objects (of 5)
+  std::int64_t lanes = 0;      ///< valid lanes (of 70)
+  std::int64_t neighbors = 0;  ///< predicted neighbours with a current state (of 10)
+  bool route = true;           ///< the route is not empty
 };
 
 /// Counts of sample 0 of normalized (or raw: the zero tests are the same) inputs.
 SceneCounts count_scene(const ModelInputs& inputs, const ModelConfig& config);
 
 struct PlanFlops {
-  double encoder = 0;     ///< encoders + fusion transformer
-  double setup = 0;       ///< route encoder, cross K/V, timestep embeddings and adaLN
-  double per_eval = 0;    ///< one DiT evaluation for all K samples
+  double encoder = 0;   ///< encoders + fusion transformer
+  double setup = 0;     ///< route encoder, cross K/V, timestep embeddings and adaLN
+  double per_eval = 0;  ///< one DiT evaluation for all K samples
   std::int64_t evaluations = 0;
   double total() const { return encoder + setup + per_eval * static_cast<double>(evaluations); }
 };

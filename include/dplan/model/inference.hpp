@@ -25,10 +25,10 @@ namespace dplan::model {
 
 /// One solver evaluation as a guidance hook sees it.
 struct GuidanceStep {
-  torch::Tensor x_t;         ///< [B*K, P', 81, 4] normalized, the solver's current state
-  double t = 0.0;            ///< diffusion time of this evaluation
-  std::int64_t index = 0;    ///< evaluation index (0 .. steps)
-  double alpha = 1.0;        ///< alpha(t) and sigma(t) of the VP-SDE
+  torch::Tensor x_t;       ///< [B*K, P', 81, 4] normalized, the solver's current state
+  double t = 0.0;          ///< diffusion time of this evaluation
+  std::int64_t index = 0;  ///< evaluation index (0 .. steps)
+  double alpha = 1.0;      ///< alpha(t) and sigma(t) of the VP-SDE
   double sigma = 0.0;
   std::int64_t batch = 1;    ///< B scenes ...
   std::int64_t samples = 1;  ///< ... times K samples: rows b*K + k
