@@ -5,6 +5,8 @@ add_library(dplan_test_support STATIC support/test_support.cpp)
 target_include_directories(dplan_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(dplan_test_support PUBLIC dplan_scenario GTest::gtest)
 
+# core: progress line, atomic writes
+dplan_add_test(core_test SOURCES unit/core/core_test.cpp LIBS dplan_core)
 # geometry
 dplan_add_test(geometry_test SOURCES unit/geometry/polyline_test.cpp unit/geometry/polygon_test.cpp
                unit/geometry/box_test.cpp LIBS dplan_geometry)

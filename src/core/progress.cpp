@@ -46,7 +46,7 @@ void ProgressLine::draw(bool final_line) {
   if (quiet_ || out_ == nullptr) return;
   const double elapsed =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
-  const double rate = elapsed > 0 ? static_cast<double>(done_) / elapsed : 0.0;
+  const double rate = elapsed > 0 ? static_cast<double>(done_ - skipped_) / elapsed : 0.0;
   std::string line = fmt::format("{}: {}/{}", label_, done_, total_);
   if (total_ > 0) line += fmt::format(" ({:.0f}%)", 100.0 * static_cast<double>(done_) / total_);
   line += fmt::format(", {:.1f}/s", rate);

@@ -206,7 +206,7 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
 
   ProgressLine progress("train " + cfg.name, static_cast<std::size_t>(total_steps));
   progress.set_quiet(hooks.quiet || !dist.is_main());
-  progress.advance(static_cast<std::size_t>(st.step));
+  progress.skip(static_cast<std::size_t>(st.step));
   TrainResult result;
   auto checkpoint = [&]() {
     dist.barrier();

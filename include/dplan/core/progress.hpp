@@ -25,6 +25,12 @@ class ProgressLine {
 
   /// Marks `n` more items done; redraws at most every 0.2 s (terminal) or 5 s (log file).
   void advance(std::size_t n = 1, const std::string& note = {});
+  /// Marks `n` items as done before this process started (a resumed run): they count towards
+  /// done/total but not towards the rate or the ETA.
+  void skip(std::size_t n) {
+    done_ += n;
+    skipped_ += n;
+  }
   /// Prints the final line (done/total, rate, elapsed). Idempotent.
   void finish();
   /// Disables all output (used by --quiet).
@@ -38,6 +44,7 @@ class ProgressLine {
   std::string label_;
   std::size_t total_;
   std::size_t done_ = 0;
+  std::size_t skipped_ = 0;
   std::FILE* out_;
   bool is_tty_;
   bool quiet_ = false;
