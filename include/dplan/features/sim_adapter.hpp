@@ -10,8 +10,13 @@
 //   }
 #pragma once
 
+#include <algorithm>
+#include <cmath>
+#include <limits>
 #include <string>
 #include <unordered_map>
+#include <utility>
+#include <vector>
 
 #include "dplan/core/error.hpp"
 #include "dplan/features/feature_input.hpp"
@@ -54,8 +59,35 @@ inline FeatureInput from_planner_input(const sim::PlannerInput& input,
   const std::size_t have = std::min(t_len, frames.size());
   const std::size_t first = frames.size() - have;  // oldest frame used
   const std::size_t offset = t_len - have;         // leading frames that are missing
+  // Only the agents the builder can select get a history: it keeps the agent_num nearest
+  // (vehicles, and pedestrians/bicycles capped separately), so the nearest agent_num of each
+  // kind, plus a margin for distance ties, are all it can use. Far-away traffic then costs one
+  // distance per object instead of a history of time_len frames.
+  const std::vector<sim::TrackedObject>& now = frames.back().objects;
+  std::vector<bool> candidate(now.size(), true);
+  {
+    const std::size_t keep = config.agent_num + 8;
+    std::vector<std::pair<double, std::size_t>> vehicles, ped_bike;
+    for (std::size_t i = 0; i < now.size(); ++i) {
+      if (scenario::is_static(now[i].category)) continue;
+      double d =
+          std::hypot(now[i].box.center.x - ego.rear_axle.x, now[i].box.center.y - ego.rear_axle.y);
+      if (!std::isfinite(d)) d = std::numeric_limits<double>::infinity();  // a strict weak order
+      (now[i].category == scenario::AgentCategory::kVehicle ? vehicles : ped_bike)
+          .emplace_back(d, i);
+    }
+    for (auto* group : {&vehicles, &ped_bike}) {
+      if (group->size() <= keep) continue;
+      std::nth_element(group->begin(), group->begin() + static_cast<std::ptrdiff_t>(keep),
+                       group->end());
+      for (auto it = group->begin() + static_cast<std::ptrdiff_t>(keep); it != group->end(); ++it)
+        candidate[it->second] = false;
+    }
+  }
   std::unordered_map<std::int64_t, std::size_t> row_of;
-  for (const sim::TrackedObject& o : frames.back().objects) {
+  for (std::size_t i = 0; i < now.size(); ++i) {
+    const sim::TrackedObject& o = now[i];
+    if (!candidate[i]) continue;
     if (scenario::is_static(o.category)) {
       StaticObject s;
       s.id = o.track_id;

@@ -666,9 +666,9 @@ TEST(Features, NpzRoundTrip) {
 
 // ---- the closed-loop adapter -------------------------------------------------------------------
 
-TEST(Features, PlannerAdapterMatchesTheLogAdapter) {
-  const scenario::Scenario sc = long_scenario("sim", 120);
-  for (const std::size_t step : {std::size_t{20}, std::size_t{40}}) {
+// The planner adapter on the log's own detections builds what the log adapter builds.
+void expect_adapters_agree(const scenario::Scenario& sc, std::size_t step) {
+  {
     std::deque<sim::EgoDynamicState> egos;
     std::deque<sim::Detections> frames;
     for (std::size_t k = step >= 21 ? step - 21 : 0; k <= step; ++k) {
@@ -715,6 +715,32 @@ TEST(Features, PlannerAdapterMatchesTheLogAdapter) {
     EXPECT_EQ(a.route_lanes, b.route_lanes) << step;
     EXPECT_EQ(a.neighbor_ids, b.neighbor_ids) << step;
   }
+}
+
+TEST(Features, PlannerAdapterMatchesTheLogAdapter) {
+  const scenario::Scenario sc = long_scenario("sim", 120);
+  for (const std::size_t step : {std::size_t{20}, std::size_t{40}}) expect_adapters_agree(sc, step);
+}
+
+// With far more agents than rows, the planner adapter gives histories only to the nearest of
+// each kind (the ones the builder can select): the features must not change. 300 vehicles and
+// 90 pedestrians, some at equal distances, a few of them only in the past frames.
+TEST(Features, PlannerAdapterKeepsTheSelectionInACrowd) {
+  scenario::Scenario sc = long_scenario("crowd", 60);
+  for (int i = 0; i < 390; ++i) {
+    scenario::Track t;
+    t.id = 1000 + i;
+    t.source_id = "crowd" + std::to_string(i);
+    t.category = i < 300 ? AgentCategory::kVehicle : AgentCategory::kPedestrian;
+    t.states.resize(sc.timestamps_us.size());
+    const double r = 6.0 + 2.0 * (i % 97), a = 0.37 * i;
+    for (std::size_t k = 0; k < t.states.size(); ++k) {
+      const double x = 30.0 + r * std::cos(a) + 0.5 * static_cast<double>(k);
+      t.states[k] = {x, r * std::sin(a), a, 5.0, 0.0, 4.5, 1.9, 1.5, i % 50 != 7 || k < 20};
+    }
+    sc.tracks.push_back(std::move(t));
+  }
+  for (const std::size_t step : {std::size_t{21}, std::size_t{40}}) expect_adapters_agree(sc, step);
 }
 
 // ---- real scenes -------------------------------------------------------------------------------

@@ -5,7 +5,9 @@
 // speeds and sizes. Nothing may throw, every recorded plan and simulated state must be finite,
 // a non-ok plan must say why, and the metrics must score the result.
 #include <gtest/gtest.h>
+#include <sys/resource.h>
 
+#include <algorithm>
 #include <cctype>
 #include <cmath>
 #include <functional>
@@ -157,6 +159,97 @@ TEST_P(Robustness, BrokenScenesGiveFinitePlansAndAScore) {
     ASSERT_NO_THROW(score = metrics::score_scenario(h, sc));
     EXPECT_TRUE(std::isfinite(score.score)) << score.score;
   }
+}
+
+// The scene again, inside a 50 km x 10 km map (20,000 more lanes in a grid of 250 m blocks, at
+// least 1 km away) with 3,000 more vehicles driving on it (at least 1 km away). Nothing of it
+// is within any planner's feature or search radius, so it must cost (nearly) nothing per plan.
+scenario::Scenario far_away_world(const std::string& id) {
+  scenario::Scenario sc = base_scenario(id);
+  scenario::MapData m = sc.map.data();
+  scenario::ElementId next = 100000;
+  for (int row = 0; row < 40; ++row) {
+    const double y = 1000.0 + 250.0 * row;
+    for (int col = 0; col < 500; ++col) {
+      const double x0 = -25000.0 + 100.0 * col;
+      scenario::Lane l;
+      l.id = next++;
+      l.source_id = "far" + std::to_string(l.id);
+      std::vector<geometry::Vec2> c, lb, rb;
+      for (int k = 0; k <= 10; ++k) {
+        const double x = x0 + 9.5 * k;
+        c.push_back({x, y});
+        lb.push_back({x, y + 1.75});
+        rb.push_back({x, y - 1.75});
+      }
+      l.centerline = geometry::Polyline(c);
+      l.left_boundary = geometry::Polyline(lb);
+      l.right_boundary = geometry::Polyline(rb);
+      l.polygon = geometry::polygon_from_boundaries(lb, rb);
+      l.width_m = 3.5;
+      l.speed_limit_mps = 15.0;
+      m.lanes.push_back(std::move(l));
+    }
+  }
+  sc.map = scenario::Map(std::move(m));
+  for (int i = 0; i < 3000; ++i) {
+    scenario::Track t = vehicle(10000 + i);
+    const double x = -24000.0 + 16.0 * i, y = 1000.0 + 250.0 * (i % 40);
+    t.states.resize(sc.timestamps_us.size());
+    for (std::size_t k = 0; k < t.states.size(); ++k)
+      t.states[k] = {x + 1.0 * static_cast<double>(k), y, 0.0, 10.0, 0.0, 4.5, 1.9, 1.5, true};
+    sc.tracks.push_back(std::move(t));
+  }
+  return sc;
+}
+
+double median_plan_seconds(const sim::SimulationHistory& h) {
+  std::vector<double> v = h.plan_seconds;
+  if (v.empty()) return 0.0;
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
+
+long max_rss_kb() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_maxrss;
+}
+
+// Resource bounds: time and memory per plan must not grow with far-away agents or map size.
+// The bound is generous (3x the small scene's median plan time plus 5 ms; 64 MB of peak memory
+// for the whole simulation) so that a loaded machine does not fail it, but a planner that scans
+// the 20,000 lanes or 3,000 agents each plan (or copies the map) is far outside it.
+TEST_P(Robustness, FarAwayMapAndAgentsDoNotCostMorePerPlan) {
+  const scenario::Scenario big = far_away_world("robust-far-away");
+  sim::SimulationConfig cfg;
+  cfg.max_duration_s = 3.0;
+  // Warm up (a model's first call allocates its workspace), then the small scene, then the big.
+  {
+    auto planner = make();
+    sim::simulate(base_scenario("robust-warm-up"), *planner, cfg);
+  }
+  auto small_planner = make();
+  const sim::SimulationHistory small =
+      sim::simulate(base_scenario("robust-small"), *small_planner, cfg);
+  auto big_planner = make();
+  const long rss_before = max_rss_kb();
+  const sim::SimulationHistory far = sim::simulate(big, *big_planner, cfg);
+  const long rss_growth_mb = (max_rss_kb() - rss_before) / 1024;
+  const double t_small = median_plan_seconds(small), t_big = median_plan_seconds(far);
+  EXPECT_LE(t_big, 3.0 * t_small + 0.005)
+      << "median plan time " << 1e3 * t_small << " ms -> " << 1e3 * t_big << " ms";
+  EXPECT_LE(rss_growth_mb, 64) << "peak memory grew by " << rss_growth_mb << " MB";
+  // The far-away world changes nothing the planner can see: the same driven path.
+  ASSERT_EQ(small.ego.size(), far.ego.size());
+  for (std::size_t i = 0; i < small.ego.size(); ++i) {
+    ASSERT_NEAR(small.ego[i].rear_axle.x, far.ego[i].rear_axle.x, 1e-6) << i;
+    ASSERT_NEAR(small.ego[i].rear_axle.y, far.ego[i].rear_axle.y, 1e-6) << i;
+  }
+  std::printf(
+      "[ bound    ] %s: median plan %.2f ms (scene) vs %.2f ms (50 km map, 3,000 more "
+      "agents), peak memory +%ld MB\n",
+      GetParam().c_str(), 1e3 * t_small, 1e3 * t_big, rss_growth_mb);
 }
 
 // The simulation itself cannot start from an ego state that is not finite: a clear DataError
