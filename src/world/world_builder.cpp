@@ -3,6 +3,7 @@
 #include <fcntl.h>
 #include <fmt/format.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -70,6 +71,22 @@ struct TempDir {
     }
   }
 };
+
+// A build killed with SIGKILL cannot remove its work directory; the next build does, when the
+// process that wrote its owner.pid is gone (a reused pid keeps it: the safe mistake).
+void remove_orphaned_work_dirs(const fs::path& base, const fs::path& own) {
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(base, ec)) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind("dplan-world-", 0) != 0 || e.path() == own || !e.is_directory(ec)) continue;
+    std::ifstream in(e.path() / "owner.pid");
+    long pid = 0;
+    if (!(in >> pid) || pid <= 0) continue;
+    if (::kill(static_cast<pid_t>(pid), 0) == 0 || errno != ESRCH) continue;
+    fs::remove_all(e.path(), ec);
+    if (!ec) std::cerr << "world: removed " << e.path().string() << ", left by a killed build\n";
+  }
+}
 
 struct Worker {
   pid_t pid = -1;
@@ -170,6 +187,8 @@ BuildReport build_world(const WorldPreset& preset, const BuildOptions& options,
       throw DataError(base.string(), "",
                       std::string("cannot create a work directory: ") + std::strerror(errno));
     temp.path = buf.data();
+    std::ofstream(temp.path / "owner.pid") << ::getpid() << '\n';
+    remove_orphaned_work_dirs(base, temp.path);
   }
   for (auto& t : tasks) {
     const fs::path dir =
@@ -192,9 +211,14 @@ BuildReport build_world(const WorldPreset& preset, const BuildOptions& options,
     while (next < tasks.size() && static_cast<int>(running.size()) < options.jobs) {
       const detail::TaskSpec& t = tasks[next];
       fs::create_directories(t.dir);
+      const pid_t parent = ::getpid();
       const pid_t pid = ::fork();
       if (pid < 0) throw Error(std::string("world: fork failed: ") + std::strerror(errno));
       if (pid == 0) {
+        // A build killed with SIGKILL cannot stop its workers: they die with it instead of
+        // simulating on into a temporary directory nobody reads (getppid: it may already be gone).
+        ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+        if (::getppid() != parent) ::_exit(4);
         // The worker: SUMO's chatter goes to its log; the result or the error to files.
         const int fd = ::open((t.dir / "worker.log").c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
         if (fd >= 0) {

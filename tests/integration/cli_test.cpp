@@ -1,9 +1,20 @@
 // End-to-end: the dplan binary imports, summarises and refuses bad input without touching the
 // store.
+#include <fcntl.h>
 #include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
+#include <chrono>
+#include <filesystem>
+#include <functional>
 #include <nlohmann/json.hpp>
+#include <string>
+#include <thread>
+#include <vector>
 
+#include "dplan/scenario/store.hpp"
 #include "support/test_support.hpp"
 
 namespace dplan {
@@ -98,6 +109,149 @@ TEST(Cli, FailedImportLeavesTheStoreUnchanged) {
   test::write_file(dir / "notastore.db", "hello");
   EXPECT_EQ(run_command(dplan() + " info " + (dir / "notastore.db").string()).exit_code, 2);
   EXPECT_EQ(run_command(dplan() + " info " + (dir / "missing.db").string()).exit_code, 2);
+}
+
+// Starts `dplan args...` with its output discarded, waits until `ready()` holds (or it exits),
+// then kills it with SIGKILL. Returns false when the process ended before it could be killed.
+bool kill_when(const std::vector<std::string>& args, const std::function<bool()>& ready,
+               std::chrono::milliseconds extra_delay) {
+  const std::string exe = dplan();
+  const pid_t pid = fork();
+  if (pid < 0) return false;
+  if (pid == 0) {
+    const int null = open("/dev/null", O_WRONLY);
+    dup2(null, 1);
+    dup2(null, 2);
+    std::vector<char*> argv{const_cast<char*>(exe.c_str())};
+    for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    execv(exe.c_str(), argv.data());
+    _exit(127);
+  }
+  int status = 0;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+  while (!ready()) {
+    if (waitpid(pid, &status, WNOHANG) == pid) return false;
+    if (std::chrono::steady_clock::now() > deadline) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  std::this_thread::sleep_for(extra_delay);
+  const bool alive = waitpid(pid, &status, WNOHANG) == 0;
+  kill(pid, SIGKILL);
+  waitpid(pid, &status, 0);
+  return alive && WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL;
+}
+
+bool exists(const std::filesystem::path& p) {
+  std::error_code ec;
+  return std::filesystem::exists(p, ec);
+}
+
+// Opening the store through dplan rolls back what a killed writer left; after that the file
+// must be byte for byte the store before the interrupted command.
+void expect_store_as_it_was(const std::string& store, const std::string& before) {
+  const auto info = run_command(dplan() + " info " + store + " --json");
+  ASSERT_EQ(info.exit_code, 0) << info.output;
+  // (A journal the writer had created but not yet filled may stay behind: SQLite ignores it.)
+  EXPECT_EQ(test::read_file(store), before) << "the store changed";
+  const auto check = run_command("sqlite3 " + store + " 'PRAGMA integrity_check'");
+  if (check.exit_code == 0) {  // the sqlite3 shell is optional
+    EXPECT_NE(check.output.find("ok"), std::string::npos) << check.output;
+  }
+}
+
+// kill -9 in the middle of an import (right after its transaction starts writing, and later)
+// leaves the store exactly as it was.
+TEST(Cli, ImportKilledWithSigkillLeavesTheStoreAsItWas) {
+  DPLAN_REQUIRE_SHARED_DATA("womd");
+  TempDir dir;
+  const auto store = (dir / "w.db").string();
+  ASSERT_EQ(
+      run_command(dplan() + " import womd " +
+                  (shared_dir_ / "womd_2a173b334be3d32c.json").string() + " --out " + store + " -q")
+          .exit_code,
+      0);
+  const std::string before = test::read_file(store);
+  int killed = 0;
+  for (const int delay_ms : {0, 300, 1500}) {
+    SCOPED_TRACE(delay_ms);
+    const bool k = kill_when(
+        {"import", "womd", shared_dir_.string(), "--out", store, "--replace", "-j", "1"},
+        [&] { return exists(store + "-journal"); }, std::chrono::milliseconds(delay_ms));
+    killed += k ? 1 : 0;
+    expect_store_as_it_was(store, before);
+  }
+  EXPECT_GE(killed, 1) << "the import always finished before it could be killed";
+}
+
+// kill -9 of a world build, while its SUMO workers run and while it merges into the store,
+// leaves the store as it was, and the workers die with it.
+TEST(Cli, WorldBuildKilledWithSigkillLeavesTheStoreAsItWas) {
+  if (run_command(dplan() + " world presets").exit_code != 0) GTEST_SKIP() << "no world module";
+  TempDir dir;
+  const auto store = (dir / "world.db").string();
+  // An existing store with one scene in it, which the build would extend.
+  {
+    scenario::ScenarioStore s =
+        scenario::ScenarioStore::open(store, scenario::ScenarioStore::Mode::kReadWrite);
+    auto tx = s.begin();
+    tx.put(test::make_test_scenario("existing"));
+    tx.commit();
+  }
+  const std::string before = test::read_file(store);
+  const auto work = dir / "work";
+  std::filesystem::create_directories(work);
+  const std::vector<std::string> args{"world",    "build",   "--preset",   "tiny",
+                                      "--splits", "bench14", "--temp-dir", work.string(),
+                                      "--out",    store,     "-j",         "2"};
+  auto work_dirs = [&] {
+    std::vector<std::string> names;
+    for (const auto& e : std::filesystem::directory_iterator(work))
+      names.push_back(e.path().filename().string());
+    return names;
+  };
+  // While the workers simulate: once the first has started writing its log.
+  auto worker_started = [&] {
+    std::error_code ec;
+    for (auto it = std::filesystem::recursive_directory_iterator(work, ec);
+         !ec && it != std::filesystem::recursive_directory_iterator(); it.increment(ec)) {
+      if (it->path().filename() == "worker.log") return true;
+    }
+    return false;
+  };
+  EXPECT_TRUE(kill_when(args, worker_started, std::chrono::milliseconds(200)));
+  expect_store_as_it_was(store, before);
+  // Forked workers carry the parent's command line: none may outlive it (they get SIGKILL when
+  // it dies; a second is for the kernel to deliver it, far less than a worker's simulation).
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(1);
+  auto workers_alive = [&] {
+    for (const auto& e : std::filesystem::directory_iterator("/proc")) {
+      std::string cmdline;
+      try {
+        cmdline = test::read_file(e.path() / "cmdline");
+      } catch (...) {
+        continue;  // not a process, or it ended
+      }
+      for (char& c : cmdline) c = c == '\0' ? ' ' : c;
+      if (cmdline.find("--out " + store + " ") != std::string::npos) return true;
+    }
+    return false;
+  };
+  while (workers_alive() && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  EXPECT_FALSE(workers_alive()) << "world workers outlived the killed build";
+  // While it merges (its transaction has started writing).
+  const std::vector<std::string> left = work_dirs();
+  EXPECT_EQ(left.size(), 1u) << "a killed build cannot remove its work directory";
+  EXPECT_TRUE(kill_when(
+      args, [&] { return exists(store + "-journal"); }, std::chrono::milliseconds(0)));
+  expect_store_as_it_was(store, before);
+  // The second build removed the first one's orphaned work directory (and left its own).
+  const std::vector<std::string> now = work_dirs();
+  ASSERT_EQ(now.size(), 1u);
+  if (!left.empty()) {
+    EXPECT_NE(now[0], left[0]);
+  }
 }
 
 // Strips the fields that legitimately differ between runs (timing, paths).
