@@ -1,6 +1,8 @@
 // The Diffusion Planner as a closed-loop planner: nuPlan's pose-to-state conversion, the braking
 // fallback, a random-weight tiny model driving a whole simulation, bad input and bad
 // checkpoints, and determinism with a seed.
+#include "dplan/planners/diffusion_planner.hpp"
+
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
@@ -12,7 +14,6 @@
 #include "dplan/features/feature_builder.hpp"
 #include "dplan/features/feature_input.hpp"
 #include "dplan/model/checkpoint.hpp"
-#include "dplan/planners/diffusion_planner.hpp"
 #include "dplan/planners/diffusion_refine_planner.hpp"
 #include "dplan/planners/registry.hpp"
 #include "dplan/sim/simulator.hpp"
@@ -35,14 +36,15 @@ fs::path make_checkpoint(const fs::path& dir) {
     }
   }
   const fs::path path = dir / "tiny.dpt";
-  model::save_checkpoint(model::Checkpoint::from_model(net, model::Normalization::official()), path);
+  model::save_checkpoint(model::Checkpoint::from_model(net, model::Normalization::official()),
+                         path);
   return path;
 }
 
 bool finite(const sim::Trajectory& t) {
   for (const auto& s : t.states()) {
-    if (!std::isfinite(s.rear_axle.x) || !std::isfinite(s.rear_axle.y) || !std::isfinite(s.rear_axle.heading) ||
-        !std::isfinite(s.v_lon) || !std::isfinite(s.a_lon)) {
+    if (!std::isfinite(s.rear_axle.x) || !std::isfinite(s.rear_axle.y) ||
+        !std::isfinite(s.rear_axle.heading) || !std::isfinite(s.v_lon) || !std::isfinite(s.a_lon)) {
       return false;
     }
   }
@@ -148,6 +150,48 @@ TEST_F(DiffusionPlannerTest, SameSeedSamePlanAndKSamples) {
   EXPECT_GT(spread, 1e-3) << "samples differ in their noise";
 }
 
+// Determinism (docs/simulation.md): the same seed, inputs and thread count give the same closed
+// loop, bit for bit, at one thread and at two; another seed gives another one.
+TEST_F(DiffusionPlannerTest, SameSeedAndThreadsGiveTheSameClosedLoop) {
+  const scenario::Scenario sc = test::long_scenario("dp-determinism", 80);
+  sim::SimulationConfig cfg;
+  cfg.record_plans = true;
+  cfg.max_duration_s = 3.0;
+  auto run = [&](int threads, std::uint64_t seed) {
+    DiffusionPlannerConfig c = config();
+    c.threads = threads;
+    c.seed = seed;
+    c.samples = 2;
+    DiffusionPlanner planner(c);
+    return sim::simulate(sc, planner, cfg);
+  };
+  auto same = [](const sim::SimulationHistory& a, const sim::SimulationHistory& b) {
+    if (a.ego.size() != b.ego.size() || a.plans.size() != b.plans.size()) return false;
+    for (std::size_t i = 0; i < a.ego.size(); ++i) {
+      if (a.ego[i].rear_axle.x != b.ego[i].rear_axle.x ||
+          a.ego[i].rear_axle.y != b.ego[i].rear_axle.y ||
+          a.ego[i].rear_axle.heading != b.ego[i].rear_axle.heading ||
+          a.ego[i].v_lon != b.ego[i].v_lon)
+        return false;
+    }
+    for (std::size_t i = 0; i < a.plans.size(); ++i) {
+      const auto& pa = a.plans[i].trajectory.states();
+      const auto& pb = b.plans[i].trajectory.states();
+      if (pa.size() != pb.size()) return false;
+      for (std::size_t k = 0; k < pa.size(); ++k) {
+        if (pa[k].rear_axle.x != pb[k].rear_axle.x || pa[k].rear_axle.y != pb[k].rear_axle.y)
+          return false;
+      }
+    }
+    return true;
+  };
+  const int threads_before = at::get_num_threads();
+  EXPECT_TRUE(same(run(1, 11), run(1, 11))) << "one thread";
+  EXPECT_TRUE(same(run(2, 11), run(2, 11))) << "two threads";
+  EXPECT_FALSE(same(run(1, 11), run(1, 12))) << "the seed must matter";
+  at::set_num_threads(threads_before);
+}
+
 TEST_F(DiffusionPlannerTest, NonFiniteInputGivesAFallbackWithTheReason) {
   const scenario::Scenario sc = test::long_scenario("dp-nan", 120);
   const features::FeatureConfig fc;
@@ -181,7 +225,6 @@ TEST_F(DiffusionPlannerTest, BadCheckpointsAreClearErrors) {
   c.samples = 0;
   EXPECT_THROW(DiffusionPlanner{c}, ConfigError);
 }
-
 
 #ifdef DPLAN_HAVE_GUIDANCE
 // Guidance wired into the planner: the speed energy of the driven plan falls against the
