@@ -19,7 +19,7 @@ nice -n 10 ninja -C "$build" -j "$jobs" dplan_fuzz
 corpus="$build/fuzz/corpus"
 "$repo/tests/fuzz/make_corpus.sh" "$build" "$corpus"
 
-for t in womd_json scenarionet_json nuplan_db nuplan_map nuplan_sql npz npy codec store store_sql; do
+for t in womd_json scenarionet_json nuplan_db nuplan_map nuplan_sql npz npy codec store store_sql config; do
   artifacts="$build/fuzz/artifacts/$t"
   rm -rf "$artifacts"
   mkdir -p "$artifacts" "$build/fuzz/smoke/$t"

@@ -60,15 +60,6 @@ torch::Tensor wrap(const torch::Tensor& a) { return torch::remainder(a + M_PI, 2
 
 }  // namespace
 
-void AugmentationConfig::validate() const {
-  if (!(probability >= 0.0 && probability <= 1.0))
-    throw Error("AugmentationConfig: probability must be in [0, 1]");
-  for (std::size_t i = 0; i < low.size(); ++i) {
-    if (!(low[i] <= high[i])) throw Error("AugmentationConfig: low must not exceed high");
-  }
-  if (!(wheelbase_m > 0.0)) throw Error("AugmentationConfig: wheelbase_m must be > 0");
-}
-
 torch::Tensor quintic_reconnection(const torch::Tensor& cur, const torch::Tensor& future) {
   const auto opts = future.options();
   const double T = kRefineHorizon + kTimeInterval;

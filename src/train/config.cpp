@@ -10,6 +10,16 @@
 
 namespace dplan::train {
 
+void AugmentationConfig::validate() const {
+  if (!(probability >= 0.0 && probability <= 1.0))
+    throw Error("AugmentationConfig: probability must be in [0, 1]");
+  for (std::size_t i = 0; i < low.size(); ++i) {
+    if (!(low[i] <= high[i])) throw Error("AugmentationConfig: low must not exceed high");
+  }
+  if (!(wheelbase_m > 0.0)) throw Error("AugmentationConfig: wheelbase_m must be > 0");
+}
+
+
 using nlohmann::json;
 
 TrainConfig TrainConfig::named(const std::string& name) {

@@ -13,7 +13,7 @@ endif()
 include(${CMAKE_CURRENT_SOURCE_DIR}/fuzz_targets.cmake)
 
 set(DPLAN_FUZZ_TARGETS womd_json scenarionet_json nuplan_db nuplan_map nuplan_sql npz npy codec store
-                       store_sql)
+                       store_sql config)
 set(DPLAN_FUZZ_EXECUTABLES "")
 foreach(name ${DPLAN_FUZZ_TARGETS})
   list(APPEND DPLAN_FUZZ_EXECUTABLES ${name}_fuzz)

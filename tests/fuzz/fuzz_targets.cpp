@@ -11,8 +11,10 @@
 #include "dplan/core/error.hpp"
 #include "dplan/io/importer.hpp"
 #include "dplan/io/npz.hpp"
+#include "dplan/model/config.hpp"
 #include "dplan/scenario/codec.hpp"
 #include "dplan/scenario/store.hpp"
+#include "dplan/train/config.hpp"
 #include "support/nuplan_fixture.hpp"
 
 namespace dplan::fuzz {
@@ -129,9 +131,8 @@ void npy(const std::uint8_t* data, std::size_t size) {
 // First byte: the codec; the rest: the payload.
 void codec(const std::uint8_t* data, std::size_t size) {
   if (size == 0) return;
-  static constexpr scenario::Codec kCodecs[] = {scenario::Codec::kProtobuf,
-                                                scenario::Codec::kProtobufZlib,
-                                                scenario::Codec::kProtobufZstd};
+  static constexpr scenario::Codec kCodecs[] = {
+      scenario::Codec::kProtobuf, scenario::Codec::kProtobufZlib, scenario::Codec::kProtobufZstd};
   const std::string_view payload(reinterpret_cast<const char*>(data + 1), size - 1);
   const scenario::Scenario sc = scenario::decode_scenario(payload, kCodecs[data[0] % 3], "fuzz");
   sc.validate();
@@ -162,8 +163,8 @@ const fs::path& seed_store() {
     io::ImportOptions options;
     options.nuplan_map = nuplan_fixture().gpkg_path;
     io::ImportReport report;
-    const auto scenes = io::make_importer("nuplan", options)->import_file(nuplan_fixture().db_path,
-                                                                          report);
+    const auto scenes =
+        io::make_importer("nuplan", options)->import_file(nuplan_fixture().db_path, report);
     const fs::path path = scratch_dir() / "seed_store.db";
     auto s = scenario::ScenarioStore::open(path, scenario::ScenarioStore::Mode::kReadWrite);
     auto tx = s.begin();
@@ -177,6 +178,22 @@ const fs::path& seed_store() {
 
 void store_sql(const std::uint8_t* data, std::size_t size) {
   read_store(mutate_db(seed_store(), "store_sql/store.db", data, size));
+}
+
+// The JSON configs a user hands dplan: a training config (`dplan train --config FILE`, a run's
+// config.json) and a model config (a checkpoint's or an official args.json). The same bytes go
+// to both, then through validate() and back through to_json().
+void config(const std::uint8_t* data, std::size_t size) {
+  const std::string text(reinterpret_cast<const char*>(data), size);
+  try {
+    train::TrainConfig t = train::TrainConfig::from_json(text, "fuzz.json");
+    t.validate();
+    (void)train::TrainConfig::from_json(t.to_json(), "fuzz.json (round trip)");
+  } catch (const Error&) {
+  }
+  model::ModelConfig m = model::ModelConfig::from_json(text, "args.json");
+  m.validate();
+  (void)model::ModelConfig::from_json(m.to_json(), "args.json (round trip)");
 }
 
 }  // namespace
@@ -196,11 +213,17 @@ const fs::path& scratch_dir() {
 
 const std::vector<FuzzTarget>& fuzz_targets() {
   static const std::vector<FuzzTarget> targets = {
-      {"womd_json", womd_json}, {"scenarionet_json", scenarionet_json},
-      {"nuplan_db", nuplan_db}, {"nuplan_map", nuplan_map},
-      {"npz", npz},             {"npy", npy},
-      {"codec", codec},         {"store", store},
-      {"nuplan_sql", nuplan_sql}, {"store_sql", store_sql},
+      {"womd_json", womd_json},
+      {"scenarionet_json", scenarionet_json},
+      {"nuplan_db", nuplan_db},
+      {"nuplan_map", nuplan_map},
+      {"npz", npz},
+      {"npy", npy},
+      {"codec", codec},
+      {"store", store},
+      {"nuplan_sql", nuplan_sql},
+      {"store_sql", store_sql},
+      {"config", config},
   };
   return targets;
 }

@@ -16,7 +16,7 @@ repo="$(cd "$here/../.." && pwd)"
 build="$(cd "${1:?usage: make_corpus.sh BUILD_DIR [CORPUS_DIR]}" && pwd)"
 corpus="${2:-$build/fuzz/corpus}"
 data="${DPLAN_SHARED_DATA:-$repo/../shared/data}"
-targets=(womd_json scenarionet_json nuplan_db nuplan_map nuplan_sql npz npy codec store store_sql)
+targets=(womd_json scenarionet_json nuplan_db nuplan_map nuplan_sql npz npy codec store store_sql config)
 
 for t in "${targets[@]}"; do mkdir -p "$corpus/$t"; done
 
@@ -50,6 +50,9 @@ for method, tag in ((zipfile.ZIP_STORED, "stored"), (zipfile.ZIP_DEFLATED, "defl
         for name, data in members[:8]:
             z.writestr(name, data)
 PY
+
+# The shipped training config (the hand-written official args.json is in seeds/config).
+cp -f "$repo/models/train_world.json" "$corpus/config/"
 
 # Two small WOMD scenes are enough scenarios for the store and payload seeds.
 "$build/fuzz/dplan_fuzz_seeds" "$corpus" "${shrunk_womd[@]:0:2}"

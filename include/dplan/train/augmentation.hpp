@@ -10,9 +10,10 @@
 
 #include <torch/types.h>
 
-#include <array>
 #include <map>
 #include <string>
+
+#include "dplan/train/augmentation_config.hpp"
 
 namespace dplan::train {
 
@@ -21,20 +22,6 @@ namespace dplan::train {
 /// neighbor_agents_future [B,32,80,3], static_objects [B,5,10], lanes [B,70,20,12],
 /// route_lanes [B,25,20,12], and the speed-limit tensors (untouched here).
 using TensorMap = std::map<std::string, torch::Tensor>;
-
-struct AugmentationConfig {
-  bool enabled = true;  ///< false: re-centring only (the paper's "w/o augmentation")
-  bool interpolate =
-      true;  ///< false: keep the logged future after perturbing ("w/o interpolation")
-  double probability = 0.5;    ///< a sample is perturbed when rand >= probability (official)
-  double min_speed_mps = 2.0;  ///< ... and |vx| >= this
-  /// Uniform noise bounds on [x, y, yaw, vx, vy, ax, ay, steering, yaw_rate].
-  std::array<double, 9> low{0.0, -0.75, -0.35, -1.0, -0.5, -0.2, -0.1, 0.0, 0.0};
-  std::array<double, 9> high{0.0, 0.75, 0.35, 1.0, 0.5, 0.2, 0.1, 0.0, 0.0};
-  double yaw_rate_clip = 0.85;  ///< rad/s, after the noise
-  double wheelbase_m = 3.089;   ///< Pacifica, for the recomputed steering angle
-  void validate() const;
-};
 
 /// In place. `generator` supplies every random number (CPU generator; the batch may live on any
 /// device). Returns the per-sample mask of perturbed samples [B] (bool).

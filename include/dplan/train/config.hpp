@@ -10,7 +10,7 @@
 #include <string>
 #include <vector>
 
-#include "dplan/train/augmentation.hpp"
+#include "dplan/train/augmentation_config.hpp"
 
 namespace dplan::train {
 

@@ -1,14 +1,18 @@
 // Weights and checkpoints: the dplan checkpoint round trip (weights, EMA, config, normalizer),
 // the official-key .npz (module. prefix, metadata), export -> import giving identical outputs,
 // and every bad file a clear CheckpointError naming the file and the key.
+#include "dplan/model/checkpoint.hpp"
+
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include <algorithm>
+#include <cctype>
 #include <filesystem>
 #include <fstream>
+#include <random>
 
 #include "dplan/io/npz.hpp"
-#include "dplan/model/checkpoint.hpp"
 #include "dplan/model/inference.hpp"
 #include "support/test_support.hpp"
 #include "unit/model/model_test_util.hpp"
@@ -191,6 +195,85 @@ TEST(Checkpoint, CorruptAndTruncatedFilesAreCheckpointErrors) {
     EXPECT_EQ(e.file(), (dir / "flipped.dpt").string());
   }
   expect_checkpoint_error(dir / "absent.dpt", "");
+}
+
+// The checkpoint reader under random damage, in-process with the real libtorch (the sanitizer
+// fuzz build has no libtorch): 300 mutations of the file's bytes and 300 of its header JSON.
+// Each must load (and then build a model) or throw a dplan::Error; nothing else may escape.
+TEST(Checkpoint, RandomDamageLoadsOrIsADplanError) {
+  test::TempDir dir;
+  auto cfg = ModelConfig::named("tiny");
+  auto model = random_model(cfg, 9);
+  save_checkpoint(Checkpoint::from_model(model, Normalization::official()), dir / "good.dpt");
+  const std::string bytes = test::read_file(dir / "good.dpt");
+  io::NpzArchive good = io::read_npz(dir / "good.dpt");
+  const std::string header = good.at("__dplan_checkpoint__").as_string();
+  std::mt19937_64 rng(2026);
+  auto pick = [&](std::size_t n) {
+    return static_cast<std::size_t>(rng() % std::max<std::size_t>(n, 1));
+  };
+  std::size_t loaded = 0, refused = 0;
+  auto attempt = [&](const fs::path& path, const std::string& what) {
+    try {
+      const Checkpoint ck = load_checkpoint(path);
+      (void)ck.make_model();
+      ++loaded;
+    } catch (const Error&) {
+      ++refused;
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << what << ": not a dplan::Error: " << e.what();
+    }
+  };
+  for (int i = 0; i < 300; ++i) {
+    std::string b = bytes;
+    switch (i % 3) {
+      case 0:  // flip a few bytes anywhere
+        for (int k = 0; k < 1 + static_cast<int>(pick(8)); ++k)
+          b[pick(b.size())] ^= static_cast<char>(1 + pick(255));
+        break;
+      case 1:  // cut it short
+        b.resize(pick(b.size()));
+        break;
+      default:  // insert junk
+        b.insert(pick(b.size()), std::string(1 + pick(64), static_cast<char>(pick(256))));
+    }
+    test::write_file(dir / "damaged.dpt", b);
+    attempt(dir / "damaged.dpt", "byte mutation " + std::to_string(i));
+  }
+  const std::vector<std::string> values{"-1",
+                                        "0",
+                                        "1e308",
+                                        "-1e308",
+                                        "1e-320",
+                                        "NaN",
+                                        "\"x\"",
+                                        "[]",
+                                        "{}",
+                                        "null",
+                                        "true",
+                                        "4294967297",
+                                        "18446744073709551616"};
+  for (int i = 0; i < 300; ++i) {
+    std::string h = header;
+    // Replace a number, a value, or a span with something else; or drop a character.
+    const std::size_t at = pick(h.size());
+    if (i % 4 == 3) {
+      h.erase(at, 1);
+    } else {
+      std::size_t end = at;
+      while (end < h.size() && (std::isdigit(static_cast<unsigned char>(h[end])) != 0 ||
+                                h[end] == '.' || h[end] == '-' || h[end] == 'e'))
+        ++end;
+      h.replace(at, std::max<std::size_t>(end - at, 1), values[pick(values.size())]);
+    }
+    io::NpzArchive a = good;
+    a.erase("__dplan_checkpoint__");
+    a.emplace("__dplan_checkpoint__", io::NpyArray::from_string(h));
+    io::write_npz(a, dir / "header.dpt");
+    attempt(dir / "header.dpt", "header mutation " + std::to_string(i) + ": " + h.substr(0, 200));
+  }
+  EXPECT_GT(refused, 100u);
+  std::printf("[ damage   ] %zu loaded, %zu refused with a dplan::Error\n", loaded, refused);
 }
 
 TEST(Checkpoint, HeaderProblemsNameTheField) {
