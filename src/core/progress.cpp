@@ -10,7 +10,7 @@ namespace dplan {
 std::string format_duration(double seconds) {
   if (!std::isfinite(seconds) || seconds < 0) return "?";
   if (seconds < 60) return fmt::format("{:.1f}s", seconds);
-  auto total = static_cast<long long>(seconds + 0.5);
+  const long long total = std::llround(seconds);
   if (total < 3600) return fmt::format("{}m{:02d}s", total / 60, static_cast<int>(total % 60));
   return fmt::format("{}h{:02d}m", total / 3600, static_cast<int>((total % 3600) / 60));
 }

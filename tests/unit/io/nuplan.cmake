@@ -1,9 +1,13 @@
 # nuPlan importer tests (owned by the nuPlan importer work).
 
 # The schema-faithful log + map generator, shared by the test and the user tool.
-add_library(dplan_nuplan_fixture STATIC support/nuplan_fixture.cpp)
-target_include_directories(dplan_nuplan_fixture PUBLIC ${PROJECT_SOURCE_DIR}/tests)
-target_link_libraries(dplan_nuplan_fixture PRIVATE GDAL::GDAL SQLite::SQLite3 dplan_warnings dplan_sanitizers)
+# (A fuzz build, tests/fuzz, has made it already.)
+if(NOT TARGET dplan_nuplan_fixture)
+  add_library(dplan_nuplan_fixture STATIC support/nuplan_fixture.cpp)
+  target_include_directories(dplan_nuplan_fixture PUBLIC ${PROJECT_SOURCE_DIR}/tests)
+  target_link_libraries(dplan_nuplan_fixture PRIVATE GDAL::GDAL SQLite::SQLite3 dplan_warnings
+                        dplan_sanitizers)
+endif()
 
 dplan_add_test(nuplan_importer_test SOURCES unit/io/nuplan_importer_test.cpp
                LIBS dplan_io dplan_nuplan_fixture GDAL::GDAL SQLite::SQLite3)
