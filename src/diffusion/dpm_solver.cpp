@@ -127,9 +127,9 @@ torch::Tensor dpm_solver_sample(const Denoiser& denoiser, torch::Tensor x,
                                : order;
     x = update(c, x, m_prev, t_prev, t, step_order);
     if (correct) x = correct(x);
-    for (int i = 0; i + 1 < order; ++i) {
-      t_prev[static_cast<std::size_t>(i)] = t_prev[static_cast<std::size_t>(i + 1)];
-      m_prev[static_cast<std::size_t>(i)] = m_prev[static_cast<std::size_t>(i + 1)];
+    for (std::size_t i = 0; i + 1 < static_cast<std::size_t>(order); ++i) {
+      t_prev[i] = t_prev[i + 1];
+      m_prev[i] = m_prev[i + 1];
     }
     t_prev.back() = t;
     if (step < steps) m_prev.back() = model_fn(x, t);  // no evaluation after the last update

@@ -47,11 +47,11 @@ void edt_1d(std::vector<double>& f, std::vector<double>& d, std::vector<int>& v,
     ++k;
     v[static_cast<std::size_t>(k)] = q;
     z[static_cast<std::size_t>(k)] = s;
-    z[static_cast<std::size_t>(k + 1)] = kInf;
+    z[static_cast<std::size_t>(k) + 1] = kInf;
   }
   k = 0;
   for (int q = 0; q < n; ++q) {
-    while (z[static_cast<std::size_t>(k + 1)] < q) ++k;
+    while (z[static_cast<std::size_t>(k) + 1] < q) ++k;
     const int p = v[static_cast<std::size_t>(k)];
     d[static_cast<std::size_t>(q)] = (q - p) * (q - p) + f[static_cast<std::size_t>(p)];
   }

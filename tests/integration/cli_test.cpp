@@ -111,37 +111,6 @@ TEST(Cli, FailedImportLeavesTheStoreUnchanged) {
   EXPECT_EQ(run_command(dplan() + " info " + (dir / "missing.db").string()).exit_code, 2);
 }
 
-// Starts `dplan args...` with its output discarded, waits until `ready()` holds (or it exits),
-// then kills it with SIGKILL. Returns false when the process ended before it could be killed.
-bool kill_when(const std::vector<std::string>& args, const std::function<bool()>& ready,
-               std::chrono::milliseconds extra_delay) {
-  const std::string exe = dplan();
-  const pid_t pid = fork();
-  if (pid < 0) return false;
-  if (pid == 0) {
-    const int null = open("/dev/null", O_WRONLY);
-    dup2(null, 1);
-    dup2(null, 2);
-    std::vector<char*> argv{const_cast<char*>(exe.c_str())};
-    for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    execv(exe.c_str(), argv.data());
-    _exit(127);
-  }
-  int status = 0;
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
-  while (!ready()) {
-    if (waitpid(pid, &status, WNOHANG) == pid) return false;
-    if (std::chrono::steady_clock::now() > deadline) break;
-    std::this_thread::sleep_for(std::chrono::milliseconds(1));
-  }
-  std::this_thread::sleep_for(extra_delay);
-  const bool alive = waitpid(pid, &status, WNOHANG) == 0;
-  kill(pid, SIGKILL);
-  waitpid(pid, &status, 0);
-  return alive && WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL;
-}
-
 bool exists(const std::filesystem::path& p) {
   std::error_code ec;
   return std::filesystem::exists(p, ec);
@@ -175,7 +144,7 @@ TEST(Cli, ImportKilledWithSigkillLeavesTheStoreAsItWas) {
   int killed = 0;
   for (const int delay_ms : {0, 300, 1500}) {
     SCOPED_TRACE(delay_ms);
-    const bool k = kill_when(
+    const bool k = test::kill_dplan_when(
         {"import", "womd", shared_dir_.string(), "--out", store, "--replace", "-j", "1"},
         [&] { return exists(store + "-journal"); }, std::chrono::milliseconds(delay_ms));
     killed += k ? 1 : 0;
@@ -219,7 +188,7 @@ TEST(Cli, WorldBuildKilledWithSigkillLeavesTheStoreAsItWas) {
     }
     return false;
   };
-  EXPECT_TRUE(kill_when(args, worker_started, std::chrono::milliseconds(200)));
+  EXPECT_TRUE(test::kill_dplan_when(args, worker_started, std::chrono::milliseconds(200)));
   expect_store_as_it_was(store, before);
   // Forked workers carry the parent's command line: none may outlive it (they get SIGKILL when
   // it dies; a second is for the kernel to deliver it, far less than a worker's simulation).
@@ -243,7 +212,7 @@ TEST(Cli, WorldBuildKilledWithSigkillLeavesTheStoreAsItWas) {
   // While it merges (its transaction has started writing).
   const std::vector<std::string> left = work_dirs();
   EXPECT_EQ(left.size(), 1u) << "a killed build cannot remove its work directory";
-  EXPECT_TRUE(kill_when(
+  EXPECT_TRUE(test::kill_dplan_when(
       args, [&] { return exists(store + "-journal"); }, std::chrono::milliseconds(0)));
   expect_store_as_it_was(store, before);
   // The second build removed the first one's orphaned work directory (and left its own).

@@ -1,14 +1,18 @@
 #include "support/test_support.hpp"
 
+#include <fcntl.h>
+#include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <array>
+#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <random>
 #include <sstream>
+#include <thread>
 
 #include "dplan/geometry/polygon.hpp"
 
@@ -104,6 +108,35 @@ std::string read_file(const fs::path& path) {
 fs::path dplan_executable() {
   const char* dir = std::getenv("DPLAN_BINARY_DIR");
   return fs::path(dir != nullptr ? dir : ".") / "bin" / "dplan";
+}
+
+bool kill_dplan_when(const std::vector<std::string>& args, const std::function<bool()>& ready,
+                     std::chrono::milliseconds extra_delay) {
+  const std::string exe = dplan_executable().string();
+  const pid_t pid = fork();
+  if (pid < 0) return false;
+  if (pid == 0) {
+    const int null = open("/dev/null", O_WRONLY);
+    dup2(null, 1);
+    dup2(null, 2);
+    std::vector<char*> argv{const_cast<char*>(exe.c_str())};
+    for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    execv(exe.c_str(), argv.data());
+    _exit(127);
+  }
+  int status = 0;
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+  while (!ready()) {
+    if (waitpid(pid, &status, WNOHANG) == pid) return false;
+    if (std::chrono::steady_clock::now() > deadline) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  std::this_thread::sleep_for(extra_delay);
+  const bool alive = waitpid(pid, &status, WNOHANG) == 0;
+  kill(pid, SIGKILL);
+  waitpid(pid, &status, 0);
+  return alive && WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL;
 }
 
 CommandResult run_command(const std::string& command) {

@@ -4,7 +4,9 @@
 
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <optional>
 #include <string>
@@ -56,6 +58,12 @@ struct CommandResult {
   std::string output;
 };
 CommandResult run_command(const std::string& command);
+
+/// Starts `dplan args...` with its output discarded, waits until `ready()` holds, sleeps
+/// `extra_delay`, then kills it with SIGKILL (a crash, a power cut). True when it was killed;
+/// false when it ended by itself first or `ready()` did not hold within two minutes.
+bool kill_dplan_when(const std::vector<std::string>& args, const std::function<bool()>& ready,
+                     std::chrono::milliseconds extra_delay);
 
 /// A small but complete scenario: a straight two-lane road, a connector, an ego driving along
 /// it and one other vehicle; 30 steps at 0.1 s.

@@ -1,20 +1,23 @@
 // The training loop end to end on a small store: the loss falls, a stopped run resumed gives
 // bit-identical weights, a changed config is refused, and two data-parallel ranks (two dplan
 // processes on loopback) give the same weights as one process on the same global batch.
+#include "dplan/train/trainer.hpp"
+
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include <chrono>
 #include <cstdlib>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
-#include "unit/features/test_scenes.hpp"
 #include "dplan/core/error.hpp"
 #include "dplan/model/checkpoint.hpp"
 #include "dplan/scenario/store.hpp"
-#include "dplan/train/trainer.hpp"
+#include "support/test_support.hpp"
+#include "unit/features/test_scenes.hpp"
 
 namespace dplan::train {
 namespace {
@@ -111,7 +114,9 @@ TEST_F(Trainer, AResumedRunEqualsAnUninterruptedOne) {
 
   TrainHooks stop_early;
   stop_early.quiet = true;
-  stop_early.on_step = [](std::int64_t step, double) { return step < 7; };  // mid-epoch, off-checkpoint
+  stop_early.on_step = [](std::int64_t step, double) {
+    return step < 7;
+  };  // mid-epoch, off-checkpoint
   const TrainResult first = train(c, dir_ / "split", false, stop_early);
   EXPECT_EQ(first.steps, 7);
   const TrainResult second = train(c, dir_ / "split", true, quiet);
@@ -121,6 +126,48 @@ TEST_F(Trainer, AResumedRunEqualsAnUninterruptedOne) {
                    weights_of(dir_ / "split" / "model.dpt", false));
   expect_identical(weights_of(dir_ / "whole" / "model.dpt", true),
                    weights_of(dir_ / "split" / "model.dpt", true));
+}
+
+// The same through the command line with a real kill -9 (no chance to flush or checkpoint):
+// `dplan train --resume` after it ends with the weights of a run that was never interrupted.
+TEST_F(Trainer, KilledWithSigkillAndResumedEqualsAnUninterruptedRun) {
+  TrainConfig c = small_config(dir_ / "s.db");
+  c.max_steps = 60;
+  const fs::path cfg = dir_ / "cfg.json";
+  { std::ofstream(cfg) << c.to_json(); }
+  const std::string dplan = test::dplan_executable().string();
+  auto args = [&](const fs::path& out) {
+    return std::vector<std::string>{"train",      "--data",     (dir_ / "s.db").string(),
+                                    "--config",   cfg.string(), "--out",
+                                    out.string(), "-q"};
+  };
+  auto command = [&](const fs::path& out, const std::string& extra) {
+    std::string cmd = dplan;
+    for (const auto& a : args(out)) cmd += " '" + a + "'";
+    return cmd + extra;
+  };
+  const auto whole = test::run_command(command(dir_ / "whole", ""));
+  ASSERT_EQ(whole.exit_code, 0) << whole.output;
+  // Killed once its first checkpoint is on disk and it has trained on past it.
+  const fs::path state = dir_ / "killed" / "checkpoints" / "state.pt";
+  const bool killed = test::kill_dplan_when(
+      args(dir_ / "killed"), [&] { return fs::exists(state); }, std::chrono::milliseconds(300));
+  ASSERT_TRUE(killed) << "the run ended before it could be killed";
+  const auto resumed = test::run_command(command(dir_ / "killed", " --resume"));
+  ASSERT_EQ(resumed.exit_code, 0) << resumed.output;
+  expect_identical(weights_of(dir_ / "whole" / "model.dpt", false),
+                   weights_of(dir_ / "killed" / "model.dpt", false));
+  expect_identical(weights_of(dir_ / "whole" / "model.dpt", true),
+                   weights_of(dir_ / "killed" / "model.dpt", true));
+  // The metrics log of the resumed run has each step once.
+  std::ifstream log(dir_ / "killed" / "metrics.jsonl");
+  std::string line;
+  std::vector<std::int64_t> steps;
+  while (std::getline(log, line)) {
+    const auto j = nlohmann::json::parse(line);
+    if (j.contains("loss")) steps.push_back(j.at("step").get<std::int64_t>());
+  }
+  for (std::size_t i = 1; i < steps.size(); ++i) EXPECT_LT(steps[i - 1], steps[i]) << i;
 }
 
 TEST_F(Trainer, ResumeRefusesAnotherConfigAndANewRunRefusesAnOldDirectory) {
@@ -139,13 +186,15 @@ TEST_F(Trainer, ResumeRefusesAnotherConfigAndANewRunRefusesAnOldDirectory) {
 TEST_F(Trainer, TwoRanksGiveTheWeightsOfOneProcess) {
   const fs::path dplan = test::dplan_executable();
   if (!fs::exists(dplan)) GTEST_SKIP() << "dplan executable not built";
-  const std::string common = dplan.string() + " train --data " + (dir_ / "s.db").string() +
-                             " --config tiny --batch-size 4 --max-steps 6 --no-dropout --workers 1 -q --out ";
+  const std::string common =
+      dplan.string() + " train --data " + (dir_ / "s.db").string() +
+      " --config tiny --batch-size 4 --max-steps 6 --no-dropout --workers 1 -q --out ";
   auto r = test::run_command(common + (dir_ / "one").string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const std::string env = "MASTER_ADDR=127.0.0.1 MASTER_PORT=29633 WORLD_SIZE=2 ";
-  r = test::run_command("(" + env + "RANK=1 LOCAL_RANK=1 " + common + (dir_ / "two").string() + " & " + env +
-                        "RANK=0 LOCAL_RANK=0 " + common + (dir_ / "two").string() + "; s=$?; wait $! || s=1; exit $s)");
+  r = test::run_command("(" + env + "RANK=1 LOCAL_RANK=1 " + common + (dir_ / "two").string() +
+                        " & " + env + "RANK=0 LOCAL_RANK=0 " + common + (dir_ / "two").string() +
+                        "; s=$?; wait $! || s=1; exit $s)");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   // The networks compute the same function. Weights agree to float tolerance except where a
   // gradient is zero in exact arithmetic (biases in front of a LayerNorm): there the summation
@@ -164,22 +213,24 @@ TEST_F(Trainer, TwoRanksGiveTheWeightsOfOneProcess) {
   net_a->eval();
   net_b->eval();
   auto gen = model::make_generator(5);
-  const model::ModelInputs in =
-      one.normalization.observation.apply(model::synthetic_inputs(net_a->config(), model::SyntheticScene::typical(), gen));
+  const model::ModelInputs in = one.normalization.observation.apply(
+      model::synthetic_inputs(net_a->config(), model::SyntheticScene::typical(), gen));
   const auto x_t = torch::randn({1, 11, 81, 4}, gen, torch::kFloat32);
   const auto t = torch::full({1}, 0.3);
   torch::NoGradGuard no_grad;
   const auto ya = net_a->forward(in, x_t, t);
   const auto yb = net_b->forward(in, x_t, t);
-  EXPECT_TRUE(torch::allclose(ya, yb, 1e-3, 1e-4)) << "max diff " << (ya - yb).abs().max().item<double>();
+  EXPECT_TRUE(torch::allclose(ya, yb, 1e-3, 1e-4))
+      << "max diff " << (ya - yb).abs().max().item<double>();
 }
 
 TEST_F(Trainer, ARankWithoutItsPeerFailsClearly) {
   const fs::path dplan = test::dplan_executable();
   if (!fs::exists(dplan)) GTEST_SKIP() << "dplan executable not built";
   const auto r = test::run_command(
-      "MASTER_ADDR=127.0.0.1 MASTER_PORT=29634 WORLD_SIZE=2 RANK=0 DPLAN_DIST_TIMEOUT_S=3 " + dplan.string() +
-      " train --data " + (dir_ / "s.db").string() + " --config tiny --max-steps 2 -q --out " + (dir_ / "r").string());
+      "MASTER_ADDR=127.0.0.1 MASTER_PORT=29634 WORLD_SIZE=2 RANK=0 DPLAN_DIST_TIMEOUT_S=3 " +
+      dplan.string() + " train --data " + (dir_ / "s.db").string() +
+      " --config tiny --max-steps 2 -q --out " + (dir_ / "r").string());
   EXPECT_NE(r.exit_code, 0);
   EXPECT_NE(r.output.find("rank"), std::string::npos) << r.output;
 }
