@@ -5,6 +5,7 @@
 set -euo pipefail
 repo="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="$repo/build/fuzz"
+mkdir -p "$build"
 CC=clang CXX=clang++ cmake -S "$repo" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DDPLAN_FUZZ=ON -DDPLAN_BUILD_TESTS=ON -DDPLAN_BUILD_APPS=OFF -DDPLAN_BUILD_BENCH=OFF \
   -DDPLAN_SKIP_MODULES="world;model;diffusion;planners/diffusion;train;guidance;viz;features" \

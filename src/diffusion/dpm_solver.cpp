@@ -151,7 +151,7 @@ torch::Tensor initial_state(const torch::Tensor& current, const torch::Tensor& n
 }
 
 Corrector impose_current_states(torch::Tensor current) {
-  return [current = std::move(current)](torch::Tensor x) {
+  return [current = std::move(current)](const torch::Tensor& x) {
     // Out of place, so that autograd through the sampler (guidance) stays valid.
     return torch::cat({current.unsqueeze(2).to(x.dtype()), x.slice(2, 1)}, 2);
   };

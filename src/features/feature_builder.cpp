@@ -367,7 +367,7 @@ void lane_row(const Lane& lane, LightCode light, const EgoFrame& f, std::size_t 
                      right);
   auto& local = scratch.local;
   for (std::size_t j = 0; j < points; ++j) {
-    double x, y;
+    double x = 0.0, y = 0.0;
     f.point(centre[j].x, centre[j].y, x, y);
     local[j][0] = static_cast<float>(x);
     local[j][1] = static_cast<float>(y);
@@ -483,7 +483,7 @@ void futures(const FeatureInput& in, const FeatureConfig& cfg, const EgoFrame& f
   }
   for (std::size_t t = 0; t < f_len; ++t) {
     const Pose2& p = in.ego_future[t];
-    double x, y;
+    double x = 0.0, y = 0.0;
     f.point(p.x, p.y, x, y);
     out.ego_agent_future[t * kFutureDim + 0] = static_cast<float>(x);
     out.ego_agent_future[t * kFutureDim + 1] = static_cast<float>(y);
@@ -500,7 +500,7 @@ void futures(const FeatureInput& in, const FeatureConfig& cfg, const EgoFrame& f
     for (std::size_t t = 0; t < f_len; ++t) {
       const AgentState& s = a.future[t];
       if (!s.valid) continue;  // zeros where the agent is missing
-      double x, y;
+      double x = 0.0, y = 0.0;
       f.point(s.x, s.y, x, y);
       float* r = &out.neighbor_agents_future[(row * f_len + t) * kFutureDim];
       r[0] = static_cast<float>(x);

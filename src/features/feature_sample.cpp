@@ -87,7 +87,9 @@ class Reader {
   }
   std::vector<std::int64_t> ids(const std::string& key, std::size_t n) const {
     const NpyArray* a = find(key);
-    if (a == nullptr) return std::vector<std::int64_t>(n, -1);
+    // n copies of -1 (braces would make the two-element list {n, -1}).
+    if (a == nullptr)
+      return std::vector<std::int64_t>(n, -1);  // NOLINT(modernize-return-braced-init-list)
     shape(key, {i64(n)});
     try {
       return a->to_int64();

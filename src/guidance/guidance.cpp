@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <cmath>
 #include <optional>
 
@@ -57,7 +58,8 @@ Guidance::Guidance(GuidanceConfig config) : config_(std::move(config)) {
     term->t_min = spec.t_min.value_or(config_.t_min);
     term->t_max = spec.t_max.value_or(config_.t_max);
     term->mode = spec.mode.value_or(config_.mode);
-    if (const auto* d = dynamic_cast<const DrivableEnergy*>(term->energy.get())) term->grid = d->config().grid;
+    if (const auto* d = dynamic_cast<const DrivableEnergy*>(term->energy.get()))
+      term->grid = d->config().grid;
     terms_.push_back(std::move(term));
   }
 }
@@ -69,10 +71,8 @@ Guidance::~Guidance() = default;
 bool Guidance::empty() const { return terms_.empty(); }
 
 bool Guidance::needs_map() const {
-  for (const auto& t : terms_) {
-    if (t->energy->needs_map()) return true;
-  }
-  return false;
+  return std::any_of(terms_.begin(), terms_.end(),
+                     [](const auto& t) { return t->energy->needs_map(); });
 }
 
 SdfGrid Guidance::sdf_grid() const {
@@ -116,11 +116,15 @@ EnergyInput input_from_metres(const torch::Tensor& metres, const torch::Tensor& 
 }
 
 // The neighbours that are not in `agent_rows` are not valid for the energies.
-GuidanceScene with_rows(GuidanceScene scene, const torch::Tensor& agent_rows, std::int64_t neighbors) {
+GuidanceScene with_rows(GuidanceScene scene, const torch::Tensor& agent_rows,
+                        std::int64_t neighbors) {
   if (!scene.neighbor_valid.defined() || !agent_rows.defined()) return scene;
-  auto present = torch::zeros({neighbors}, torch::TensorOptions().dtype(torch::kBool).device(scene.neighbor_valid.device()));
+  auto present = torch::zeros(
+      {neighbors},
+      torch::TensorOptions().dtype(torch::kBool).device(scene.neighbor_valid.device()));
   if (agent_rows.size(0) > 1) {
-    present.index_fill_(0, (agent_rows.slice(0, 1).to(torch::kLong) - 1).to(present.device()), true);
+    present.index_fill_(0, (agent_rows.slice(0, 1).to(torch::kLong) - 1).to(present.device()),
+                        true);
   }
   scene.neighbor_valid = scene.neighbor_valid.to(torch::kBool) & present.unsqueeze(0);
   return scene;
@@ -128,16 +132,18 @@ GuidanceScene with_rows(GuidanceScene scene, const torch::Tensor& agent_rows, st
 
 }  // namespace
 
-model::GuidanceFn Guidance::hook(GuidanceScene scene, std::shared_ptr<GuidanceTrace> trace) const {
+model::GuidanceFn Guidance::hook(GuidanceScene scene,
+                                 const std::shared_ptr<GuidanceTrace>& trace) const {
   auto terms = terms_;
   const double scale = config_.scale;
   const double max_shift = config_.max_shift_m;
   // Scene rows per (rows, agent rows) are the same at every evaluation of one plan: cache.
   auto cache = std::make_shared<std::optional<GuidanceScene>>();
   auto cached_rows = std::make_shared<std::int64_t>(-1);
-  return [terms, scale, max_shift, scene = std::move(scene), trace, cache, cached_rows](
-             const model::GuidanceStep& s) -> torch::Tensor {
-    TORCH_CHECK(s.state != nullptr && s.denoise, "guidance: the step has no normalizer or denoiser");
+  return [terms, scale, max_shift, scene = std::move(scene), trace, cache,
+          cached_rows](const model::GuidanceStep& s) -> torch::Tensor {
+    TORCH_CHECK(s.state != nullptr && s.denoise,
+                "guidance: the step has no normalizer or denoiser");
     std::vector<const Term*> net, st;
     for (const auto& t : terms) {
       if (t->active(s.t)) (t->mode == GuidanceMode::kThroughNetwork ? net : st).push_back(t.get());
@@ -172,7 +178,8 @@ model::GuidanceFn Guidance::hook(GuidanceScene scene, std::shared_ptr<GuidanceTr
     // Straight through, pace energies take their gradient in acceleration space (their position
     // gradient sits at the last point, which the identity Jacobian would move alone); through
     // the network the denoiser's Jacobian spreads it.
-    auto weighted = [&](const std::vector<const Term*>& ts, const torch::Tensor& x0n, bool straight) {
+    auto weighted = [&](const std::vector<const Term*>& ts, const torch::Tensor& x0n,
+                        bool straight) {
       auto in = input_from_metres(s.state->inverse(x0n), s.agent_rows, kNeighbors, &sc, s.t);
       torch::Tensor e = torch::zeros({rows}, x0n.options());
       std::optional<EnergyInput> paced;  // acceleration-space gradient for pace energies
@@ -208,7 +215,7 @@ model::GuidanceFn Guidance::hook(GuidanceScene scene, std::shared_ptr<GuidanceTr
     auto shift = (scale * s.sigma * s.sigma / s.alpha) * grad.detach();
     shift.select(2, 0).zero_();  // the current states are re-imposed anyway
     auto std = s.state->std(shift.size(1), shift.options()).unsqueeze(0);  // [1, P', 1, 4]
-    auto shift_m = (shift * std).slice(-1, 0, 2).pow(2).sum(-1).sqrt();  // [R, P', 81]
+    auto shift_m = (shift * std).slice(-1, 0, 2).pow(2).sum(-1).sqrt();    // [R, P', 81]
     if (max_shift > 0.0) {
       auto factor = (max_shift / shift_m.clamp_min(1e-12)).clamp_max(1.0).unsqueeze(-1);
       shift = shift * factor;
@@ -221,7 +228,8 @@ model::GuidanceFn Guidance::hook(GuidanceScene scene, std::shared_ptr<GuidanceTr
   };
 }
 
-std::vector<TermEnergy> Guidance::evaluate(const torch::Tensor& prediction, const GuidanceScene& scene) const {
+std::vector<TermEnergy> Guidance::evaluate(const torch::Tensor& prediction,
+                                           const GuidanceScene& scene) const {
   TORCH_CHECK(prediction.dim() == 4 && prediction.size(1) >= 1 && prediction.size(3) == 4,
               "Guidance::evaluate: prediction must be [R, 11, T, 4], got ", prediction.sizes());
   const auto rows = prediction.size(0);
@@ -247,7 +255,8 @@ GuidanceScene scene_from_inputs(const model::ModelInputs& raw, std::int64_t neig
               "scene_from_inputs: neighbor_agents_past must be [B, >= ", neighbors, ", T, 11]");
   auto now = raw.neighbor_agents_past.slice(1, 0, neighbors).select(2, -1);  // [B, N, 11]
   GuidanceScene s;
-  s.neighbor_size = torch::stack({now.select(-1, 7), now.select(-1, 6)}, -1).detach();  // length, width
+  s.neighbor_size =
+      torch::stack({now.select(-1, 7), now.select(-1, 6)}, -1).detach();  // length, width
   s.neighbor_valid = now.slice(-1, 0, 4).ne(0).any(-1);
   return s;
 }

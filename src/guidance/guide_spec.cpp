@@ -50,7 +50,7 @@ double number(const std::string& value, const std::string& origin, const std::st
   return x;
 }
 
-const std::vector<std::string> kCommonKeys{"weight", "t_min", "t_max", "mode"};
+const std::vector<std::string> common_keys{"weight", "t_min", "t_max", "mode"};
 
 }  // namespace
 
@@ -58,7 +58,8 @@ const char* to_string(GuidanceMode mode) {
   return mode == GuidanceMode::kThroughNetwork ? "network" : "x0";
 }
 
-GuidanceMode parse_mode(const std::string& text, const std::string& origin, const std::string& field) {
+GuidanceMode parse_mode(const std::string& text, const std::string& origin,
+                        const std::string& field) {
   const std::string t = trim(text);
   if (t == "network" || t == "dps" || t == "through-network") return GuidanceMode::kThroughNetwork;
   if (t == "x0" || t == "straight-through") return GuidanceMode::kStraightThrough;
@@ -72,7 +73,8 @@ const std::vector<std::string>& energy_names() {
 }
 
 std::vector<std::string> energy_keys(const std::string& name) {
-  if (name == "collision") return {"r", "inflation", "ego_length", "ego_width", "ego_rear_axle_to_center"};
+  if (name == "collision")
+    return {"r", "inflation", "ego_length", "ego_width", "ego_rear_axle_to_center"};
   if (name == "collision-official") return {"inflation", "clip_distance", "surrogate_scale"};
   if (name == "speed") return {"v_low", "v_high"};
   if (name == "comfort") return {"j_max", "a_lat_max", "lat_weight"};
@@ -87,12 +89,14 @@ GuideSpec parse_guide_spec(const std::string& text) {
   spec.text = text;
   const auto items = split(text, ',');
   const auto head = split(items[0], ':');
-  if (head.size() > 2) throw ConfigError(origin, "weight", "expected name[:weight], got '" + items[0] + "'");
+  if (head.size() > 2)
+    throw ConfigError(origin, "weight", "expected name[:weight], got '" + items[0] + "'");
   spec.name = trim(head[0]);
   const auto& names = energy_names();
   if (spec.name.empty()) throw ConfigError(origin, "name", "missing (known: " + join(names) + ")");
   if (std::find(names.begin(), names.end(), spec.name) == names.end()) {
-    throw ConfigError(origin, "name", "unknown energy '" + spec.name + "' (known: " + join(names) + ")");
+    throw ConfigError(origin, "name",
+                      "unknown energy '" + spec.name + "' (known: " + join(names) + ")");
   }
   // The official variant's own defaults (spec section 4): s = 0.5, x0, 0.005 < t < 0.1.
   if (spec.name == "collision-official") {
@@ -120,10 +124,12 @@ GuideSpec parse_guide_spec(const std::string& text) {
   const auto keys = energy_keys(spec.name);
   for (std::size_t i = 1; i < items.size(); ++i) {
     const std::string item = trim(items[i]);
-    if (item.empty()) throw ConfigError(origin, "item " + std::to_string(i), "is empty (stray comma?)");
+    if (item.empty())
+      throw ConfigError(origin, "item " + std::to_string(i), "is empty (stray comma?)");
     const auto eq = item.find('=');
     if (eq == std::string::npos) {
-      throw ConfigError(origin, item, "expected key=value (keys: " + join(keys) + ", " + join(kCommonKeys) + ")");
+      throw ConfigError(origin, item,
+                        "expected key=value (keys: " + join(keys) + ", " + join(common_keys) + ")");
     }
     const std::string key = trim(item.substr(0, eq)), value = item.substr(eq + 1);
     if (!seen.insert(key).second) throw ConfigError(origin, key, "is given twice");
@@ -138,8 +144,9 @@ GuideSpec parse_guide_spec(const std::string& text) {
     } else if (std::find(keys.begin(), keys.end(), key) != keys.end()) {
       spec.params[key] = number(value, origin, key);
     } else {
-      throw ConfigError(origin, key, "unknown key for '" + spec.name + "' (keys: " + join(keys) + ", " +
-                                         join(kCommonKeys) + ")");
+      throw ConfigError(origin, key,
+                        "unknown key for '" + spec.name + "' (keys: " + join(keys) + ", " +
+                            join(common_keys) + ")");
     }
   }
   if (!(spec.weight >= 0.0)) throw ConfigError(origin, "weight", "must be >= 0");
@@ -199,7 +206,8 @@ std::unique_ptr<Energy> make_energy(const GuideSpec& spec) {
       c.omega_d = get("omega_d", c.omega_d);
       c.ego = ego_shape(c.ego);
       const double res = get("resolution", c.grid.resolution_m);
-      if (!(res >= 0.05 && res <= 5.0)) throw ConfigError("drivable", "resolution", "must be in [0.05, 5] m");
+      if (!(res >= 0.05 && res <= 5.0))
+        throw ConfigError("drivable", "resolution", "must be in [0.05, 5] m");
       const double x_span = static_cast<double>(c.grid.width - 1) * c.grid.resolution_m;
       const double y_span = static_cast<double>(c.grid.height - 1) * c.grid.resolution_m;
       c.grid.resolution_m = res;
@@ -211,7 +219,8 @@ std::unique_ptr<Energy> make_energy(const GuideSpec& spec) {
     // Re-issue with the spec as the origin; the energy's field names the parameter.
     throw ConfigError(origin, e.field(), e.message());
   }
-  throw ConfigError(origin, "name", "unknown energy '" + spec.name + "' (known: " + join(energy_names()) + ")");
+  throw ConfigError(origin, "name",
+                    "unknown energy '" + spec.name + "' (known: " + join(energy_names()) + ")");
 }
 
 }  // namespace dplan::guidance

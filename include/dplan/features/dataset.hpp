@@ -47,9 +47,8 @@ struct DatasetSummary {
 /// with `min_history_s` of history, as long as future_len frames of future follow, and the ego
 /// is valid at the step and over its future. Empty when the scenario is too short; throws
 /// dplan::DataError when its dt does not divide the frame step.
-std::vector<std::size_t> planning_steps(const scenario::Scenario& scenario,
-                                        const FeatureConfig& config, std::size_t stride_steps,
-                                        double min_history_s);
+std::vector<std::size_t> planning_steps(const scenario::Scenario& sc, const FeatureConfig& cfg,
+                                        std::size_t stride_steps, double min_history_s);
 
 /// The file name of one sample: "<safe scenario id>_<step>.npz".
 std::string sample_file_name(const std::string& scenario_id, std::size_t step);

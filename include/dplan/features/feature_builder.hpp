@@ -60,6 +60,6 @@ namespace dplan::features {
 /// Builds one sample. Throws dplan::ConfigError for an invalid config and dplan::Error when the
 /// input does not match it (an agent's past is not time_len frames long, a future that is
 /// neither empty nor future_len frames, non-finite ego state).
-FeatureSample build_features(const FeatureInput& input, const FeatureConfig& config);
+FeatureSample build_features(const FeatureInput& in, const FeatureConfig& cfg);
 
 }  // namespace dplan::features

@@ -26,9 +26,8 @@ struct RouteCorrectionConfig {
 /// their first position (the official code keys a dict by id). An empty route, or a map without
 /// roadblocks, is returned as it is.
 std::vector<scenario::ElementId> correct_route_roadblocks(
-    const scenario::Map& map, const geometry::Pose2& ego_rear_axle,
-    const std::vector<scenario::ElementId>& route_roadblock_ids,
-    const RouteCorrectionConfig& config = {});
+    const scenario::Map& map, const geometry::Pose2& ego,
+    const std::vector<scenario::ElementId>& route_in, const RouteCorrectionConfig& cfg = {});
 
 /// One breadth-first search of nuPlan's BreadthFirstSearchRoadBlock (no visited set; the path
 /// is rebuilt through the last parent seen at each depth). Depth 1 is the start. `forward`:

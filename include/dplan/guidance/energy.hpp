@@ -71,6 +71,8 @@ class Energy {
   Energy() = default;
   Energy(const Energy&) = delete;
   Energy& operator=(const Energy&) = delete;
+  Energy(Energy&&) = delete;
+  Energy& operator=(Energy&&) = delete;
   virtual ~Energy() = default;
 
   /// The spec name ("collision", "speed", ...).

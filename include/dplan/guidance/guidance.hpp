@@ -68,6 +68,8 @@ struct TermEnergy {
 class Guidance {
  public:
   explicit Guidance(GuidanceConfig config);
+  Guidance(const Guidance&) = delete;
+  Guidance& operator=(const Guidance&) = delete;
   Guidance(Guidance&&) noexcept;
   Guidance& operator=(Guidance&&) noexcept;
   ~Guidance();
@@ -81,7 +83,8 @@ class Guidance {
 
   /// The hook for model::PlanOptions::guidance. `scene` has one row per scene (B) or per plan
   /// row (B*K). `trace`, if given, receives one entry per evaluation.
-  model::GuidanceFn hook(GuidanceScene scene, std::shared_ptr<GuidanceTrace> trace = nullptr) const;
+  model::GuidanceFn hook(GuidanceScene scene,
+                         const std::shared_ptr<GuidanceTrace>& trace = nullptr) const;
 
   /// Every term's energy of plans `prediction` [R, 11, 80, 4] (metres, the layout of
   /// model::PlanResult::prediction; scene rows as for hook()), at t = 0, without gradients.

@@ -73,6 +73,10 @@ class DenseImpl : public torch::nn::Module {
  public:
   DenseImpl(std::int64_t in_features, std::int64_t out_features, bool with_bias = true);
   ~DenseImpl() override;
+  DenseImpl(const DenseImpl&) = delete;
+  DenseImpl& operator=(const DenseImpl&) = delete;
+  DenseImpl(DenseImpl&&) = delete;
+  DenseImpl& operator=(DenseImpl&&) = delete;
   torch::Tensor forward(const torch::Tensor& x);  // [..., in] -> [..., out]
   /// Token mixing: out = W x + b[:, None] for x [in, R] -> [out, R] (the kernel's run_rows
   /// without autograd on AVX-512, else ATen's addmm).
@@ -128,6 +132,10 @@ class MultiheadAttentionImpl : public torch::nn::Module, public Stochastic {
  public:
   MultiheadAttentionImpl(std::int64_t dim, std::int64_t heads, double dropout);
   ~MultiheadAttentionImpl() override;
+  MultiheadAttentionImpl(const MultiheadAttentionImpl&) = delete;
+  MultiheadAttentionImpl& operator=(const MultiheadAttentionImpl&) = delete;
+  MultiheadAttentionImpl(MultiheadAttentionImpl&&) = delete;
+  MultiheadAttentionImpl& operator=(MultiheadAttentionImpl&&) = delete;
 
   /// query [B, L, D], key_value [B, N, D] (keys = values, as every official call uses);
   /// key_padding_mask [B, N] bool, true = ignore (undefined: none). Returns [B, L, D].

@@ -43,7 +43,7 @@ torch::Tensor unit(const torch::Tensor& cos_sin) {
 
 torch::Tensor box_corners(const torch::Tensor& centre, const torch::Tensor& heading,
                           const torch::Tensor& length, const torch::Tensor& width) {
-  auto u = heading;
+  const auto& u = heading;
   auto n = torch::stack({-u.select(-1, 1), u.select(-1, 0)}, -1);  // left normal
   auto hl = (0.5 * length).unsqueeze(-1), hw = (0.5 * width).unsqueeze(-1);
   auto fwd = u * hl, left = n * hw;
