@@ -546,7 +546,6 @@ std::size_t npy_item_size(NpyDtype dtype) {
     case NpyDtype::kInt64:
       return 8;
     case NpyDtype::kUInt8:
-      return 1;
     case NpyDtype::kBool:
       return 1;
     case NpyDtype::kUnicode:
