@@ -15,7 +15,6 @@
 
 namespace dplan::io {
 
-namespace bg = boost::geometry;
 namespace bgi = boost::geometry::index;
 using geometry::Polygon;
 using geometry::Polyline;

@@ -247,7 +247,7 @@ std::vector<Scenario> WomdImporter::import_file_impl(const std::filesystem::path
   for (std::size_t i = 0; i < objects.size(); ++i) {
     const JsonRef o = objects[i];
     const std::string type = o["type"].string();
-    AgentCategory cat;
+    AgentCategory cat = AgentCategory::kVehicle;  // fail() below throws for any other type
     if (type == "vehicle")
       cat = AgentCategory::kVehicle;
     else if (type == "pedestrian")

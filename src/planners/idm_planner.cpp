@@ -12,7 +12,6 @@
 
 namespace dplan::planners {
 
-using geometry::Polygon;
 using geometry::Vec2;
 using scenario::ElementId;
 using scenario::Lane;
