@@ -31,8 +31,8 @@ Rgb parse_hex(const std::string& hex) {
   if (hex.size() != start + 6) throw Error("colour '" + hex + "': expected #rrggbb");
   std::uint8_t v[3];
   for (int i = 0; i < 3; ++i) {
-    const int hi = hex_digit(hex[start + 2 * i]);
-    const int lo = hex_digit(hex[start + 2 * i + 1]);
+    const int hi = hex_digit(hex[start + 2 * static_cast<std::size_t>(i)]);
+    const int lo = hex_digit(hex[start + 2 * static_cast<std::size_t>(i) + 1]);
     if (hi < 0 || lo < 0) throw Error("colour '" + hex + "': expected #rrggbb");
     v[i] = static_cast<std::uint8_t>(16 * hi + lo);
   }

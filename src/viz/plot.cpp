@@ -74,7 +74,7 @@ void draw_plot(Canvas& c, const LinePlot& p, Rect r) {
     xr.hi += 0.5;
   }
   if (yr.hi - yr.lo < 1e-12 * std::max(1.0, std::abs(yr.hi))) {
-    const double d = std::max(std::abs(yr.hi) * 0.1, p.log_y ? 0.5 : 0.5);
+    const double d = std::max(std::abs(yr.hi) * 0.1, 0.5);
     yr.lo -= d;
     yr.hi += d;
   }

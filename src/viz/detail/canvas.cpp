@@ -3,6 +3,7 @@
 #include <cairo-pdf.h>
 #include <cairo-svg.h>
 
+#include <cstddef>
 #include <cstring>
 
 #include "dplan/core/error.hpp"
@@ -155,8 +156,8 @@ Image Canvas::image() {
     std::uint8_t* out = img.rgb.data() + 3 * static_cast<std::size_t>(y) * width_;
     for (int x = 0; x < width_; ++x) {
       std::uint32_t px;
-      std::memcpy(&px, row + 4 * x, 4);  // native-endian 0x00RRGGBB
-      out[3 * x] = static_cast<std::uint8_t>((px >> 16) & 0xFF);
+      std::memcpy(&px, row + 4 * static_cast<std::ptrdiff_t>(x), 4);  // native-endian 0x00RRGGBB
+      out[3 * static_cast<std::ptrdiff_t>(x)] = static_cast<std::uint8_t>((px >> 16) & 0xFF);
       out[3 * x + 1] = static_cast<std::uint8_t>((px >> 8) & 0xFF);
       out[3 * x + 2] = static_cast<std::uint8_t>(px & 0xFF);
     }

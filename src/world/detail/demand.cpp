@@ -4,6 +4,7 @@
 #include <libsumo/libsumo.h>
 
 #include <algorithm>
+#include <cmath>
 #include <fstream>
 #include <set>
 
@@ -194,7 +195,8 @@ Demand::Demand(const RoadNetwork& net, const DemandConfig& cfg, std::vector<Vehi
   }
   origin_w_ = cumulative(origin_w_);
   destination_w_ = cumulative(destination_w_);
-  target_ = std::max(1, std::min(cfg.max_vehicles, static_cast<int>(density * region_km + 0.5)));
+  target_ =
+      std::max(1, std::min(cfg.max_vehicles, static_cast<int>(std::lround(density * region_km))));
   double walk_km = 0.0;
   std::set<std::string> walk;
   for (const auto& l : net.lanes) {
