@@ -1,15 +1,15 @@
 #include "dplan/train/trainer.hpp"
 
+#include <fmt/format.h>
 #include <torch/torch.h>
 
 #include <chrono>
 #include <cstdlib>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 
-#include <fmt/format.h>
-#include <nlohmann/json.hpp>
-
+#include "detail/step.hpp"
 #include "dplan/core/atomic_file.hpp"
 #include "dplan/core/error.hpp"
 #include "dplan/core/progress.hpp"
@@ -20,7 +20,6 @@
 #include "dplan/train/data.hpp"
 #include "dplan/train/distributed.hpp"
 #include "dplan/train/schedule.hpp"
-#include "detail/step.hpp"
 
 namespace dplan::train {
 
@@ -42,14 +41,16 @@ struct RunState {
   std::size_t batch_in_epoch = 0;  // batches of `epoch` already consumed
 };
 
-void save_state(const fs::path& path, const RunState& st, model::DiffusionPlanner& net, const ModelEma* ema,
-                torch::optim::AdamW& opt, at::Generator& drop_gen) {
+void save_state(const fs::path& path, const RunState& st, model::DiffusionPlanner& net,
+                const ModelEma* ema, torch::optim::AdamW& opt, at::Generator& drop_gen) {
   torch::serialize::OutputArchive ar;
   ar.write("meta/step", scalar(st.step));
   ar.write("meta/epoch", scalar(st.epoch));
   ar.write("meta/batch_in_epoch", scalar(static_cast<std::int64_t>(st.batch_in_epoch)));
-  for (const auto& p : net->named_parameters()) ar.write("model/" + p.key(), p.value().detach().cpu());
-  for (const auto& b : net->named_buffers()) ar.write("buffer/" + b.key(), b.value().detach().cpu());
+  for (const auto& p : net->named_parameters())
+    ar.write("model/" + p.key(), p.value().detach().cpu());
+  for (const auto& b : net->named_buffers())
+    ar.write("buffer/" + b.key(), b.value().detach().cpu());
   if (ema != nullptr) {
     for (const auto& [k, v] : ema->tensors()) ar.write("ema/" + k, v.cpu());
   }
@@ -62,8 +63,8 @@ void save_state(const fs::path& path, const RunState& st, model::DiffusionPlanne
   write_file_atomic(path, out.str());
 }
 
-RunState load_state(const fs::path& path, model::DiffusionPlanner& net, ModelEma* ema, torch::optim::AdamW& opt,
-                    at::Generator& drop_gen) {
+RunState load_state(const fs::path& path, model::DiffusionPlanner& net, ModelEma* ema,
+                    torch::optim::AdamW& opt, at::Generator& drop_gen) {
   torch::serialize::InputArchive ar;
   try {
     ar.load_from(path.string());
@@ -72,7 +73,8 @@ RunState load_state(const fs::path& path, model::DiffusionPlanner& net, ModelEma
   }
   auto read = [&](const std::string& key) {
     torch::Tensor t;
-    if (!ar.try_read(key, t)) throw DataError(path.string(), key, "missing from the training state");
+    if (!ar.try_read(key, t))
+      throw DataError(path.string(), key, "missing from the training state");
     return t;
   };
   RunState st;
@@ -82,7 +84,8 @@ RunState load_state(const fs::path& path, model::DiffusionPlanner& net, ModelEma
   torch::NoGradGuard no_grad;
   for (auto& p : net->named_parameters()) {
     const auto t = read("model/" + p.key());
-    if (t.sizes() != p.value().sizes()) throw DataError(path.string(), "model/" + p.key(), "shape mismatch");
+    if (t.sizes() != p.value().sizes())
+      throw DataError(path.string(), "model/" + p.key(), "shape mismatch");
     p.value().copy_(t);
   }
   for (auto& b : net->named_buffers()) b.value().copy_(read("buffer/" + b.key()));
@@ -123,7 +126,9 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
   std::chrono::milliseconds timeout = std::chrono::minutes(5);
   if (const char* env = std::getenv("DPLAN_DIST_TIMEOUT_S"); env != nullptr && *env != '\0') {
     const double s = std::atof(env);
-    if (!(s > 0.0)) throw ConfigError("environment", "DPLAN_DIST_TIMEOUT_S", "must be a positive number of seconds");
+    if (!(s > 0.0))
+      throw ConfigError("environment", "DPLAN_DIST_TIMEOUT_S",
+                        "must be a positive number of seconds");
     timeout = std::chrono::milliseconds(static_cast<std::int64_t>(s * 1000.0));
   }
   DistributedContext dist = DistributedContext::from_environment(timeout);
@@ -135,17 +140,27 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
   if (dist.is_main()) {
     fs::create_directories(run / "checkpoints");
     if (resume) {
-      if (!fs::exists(state_path)) throw DataError(state_path.string(), "", "nothing to resume: no training state");
+      if (!fs::exists(state_path))
+        throw DataError(state_path.string(), "", "nothing to resume: no training state");
       std::ifstream in(config_path);
       std::stringstream ss;
       ss << in.rdbuf();
       const TrainConfig saved = TrainConfig::from_json(ss.str(), config_path.string());
-      if (json::parse(saved.to_json()) != json::parse(cfg.to_json())) {
-        throw ConfigError(config_path.string(), "", "--resume with a different config than the run's config.json");
+      // How long to train may change (extending a run); nothing that changes the arithmetic may.
+      json a = json::parse(saved.to_json()), b = json::parse(cfg.to_json());
+      for (const char* k : {"max_steps", "epochs"}) {
+        a.erase(k);
+        b.erase(k);
       }
+      if (a != b) {
+        throw ConfigError(config_path.string(), "",
+                          "--resume with a different config than the run's config.json");
+      }
+      write_file_atomic(config_path, cfg.to_json() + "\n");
     } else {
       if (fs::exists(state_path)) {
-        throw ConfigError(run.string(), "", "the run directory already holds a training run (use --resume)");
+        throw ConfigError(run.string(), "",
+                          "the run directory already holds a training run (use --resume)");
       }
       write_file_atomic(config_path, cfg.to_json() + "\n");
     }
@@ -158,10 +173,13 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
   model::DiffusionPlanner net(mcfg, cfg.seed);
   net->to(device);
   net->train();
-  at::Generator drop_gen = model::make_generator(cfg.seed * 3 + 3 + static_cast<std::uint64_t>(dist.rank()));
+  at::Generator drop_gen =
+      model::make_generator(cfg.seed * 3 + 3 + static_cast<std::uint64_t>(dist.rank()));
   net->set_dropout_generator(drop_gen);
-  std::unique_ptr<ModelEma> ema = cfg.ema ? std::make_unique<ModelEma>(*net, cfg.ema_decay) : nullptr;
-  torch::optim::AdamW opt(net->parameters(), torch::optim::AdamWOptions(cfg.lr).weight_decay(cfg.weight_decay));
+  std::unique_ptr<ModelEma> ema =
+      cfg.ema ? std::make_unique<ModelEma>(*net, cfg.ema_decay) : nullptr;
+  torch::optim::AdamW opt(net->parameters(),
+                          torch::optim::AdamWOptions(cfg.lr).weight_decay(cfg.weight_decay));
   RunState st;
   if (resume) st = load_state(state_path, net, ema.get(), opt, drop_gen);
   if (dist.is_main() && resume) truncate_metrics(metrics_path, st.step);
@@ -180,16 +198,20 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
     try {
       val_source = open_sample_source(vdata, vo);
     } catch (const DataError& e) {
-      if (dist.is_main() && !hooks.quiet) std::fprintf(stderr, "train: no validation data (%s)\n", e.what());
+      if (dist.is_main() && !hooks.quiet)
+        std::fprintf(stderr, "train: no validation data (%s)\n", e.what());
     }
   }
   const std::size_t per_epoch = n_train / static_cast<std::size_t>(cfg.batch_size);
   if (per_epoch == 0) {
-    throw DataError(cfg.data, "", fmt::format("{} samples are fewer than one batch of {}", n_train, cfg.batch_size));
+    throw DataError(
+        cfg.data, "",
+        fmt::format("{} samples are fewer than one batch of {}", n_train, cfg.batch_size));
   }
   const std::int64_t total_steps =
-      cfg.max_steps > 0 ? std::min<std::int64_t>(cfg.max_steps, static_cast<std::int64_t>(per_epoch) * cfg.epochs)
-                        : static_cast<std::int64_t>(per_epoch) * cfg.epochs;
+      cfg.max_steps > 0
+          ? std::min<std::int64_t>(cfg.max_steps, static_cast<std::int64_t>(per_epoch) * cfg.epochs)
+          : static_cast<std::int64_t>(per_epoch) * cfg.epochs;
   const WarmupSchedule schedule{cfg.lr, cfg.warmup_epochs};
 
   std::ofstream metrics;
@@ -200,8 +222,12 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
     metrics.flush();
   };
   if (dist.is_main() && !resume) {
-    log({{"event", "start"}, {"step", 0}, {"train_samples", n_train}, {"batches_per_epoch", per_epoch},
-         {"parameters", net->parameter_count()}, {"world_size", dist.world_size()}});
+    log({{"event", "start"},
+         {"step", 0},
+         {"train_samples", n_train},
+         {"batches_per_epoch", per_epoch},
+         {"parameters", net->parameter_count()},
+         {"world_size", dist.world_size()}});
   }
 
   ProgressLine progress("train " + cfg.name, static_cast<std::size_t>(total_steps));
@@ -234,11 +260,14 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
   bool stop = st.step >= total_steps;
   while (!stop && st.epoch < cfg.epochs) {
     const double lr = schedule.at_epoch(st.epoch);
-    for (auto& group : opt.param_groups()) static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
-    DataLoader loader(train_source, epoch_order(n_train, cfg.seed, st.epoch), static_cast<std::size_t>(cfg.batch_size),
-                      cfg.workers, dist.rank(), dist.world_size(), st.batch_in_epoch);
+    for (auto& group : opt.param_groups())
+      static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
+    DataLoader loader(train_source, epoch_order(n_train, cfg.seed, st.epoch),
+                      static_cast<std::size_t>(cfg.batch_size), cfg.workers, dist.rank(),
+                      dist.world_size(), st.batch_in_epoch);
     while (auto batch = loader.next()) {
-      const SampleDraws draws = draw(batch->indices, cfg.seed, st.epoch, mcfg.predicted_agents(), mcfg.future_len);
+      const SampleDraws draws =
+          draw(batch->indices, cfg.seed, st.epoch, mcfg.predicted_agents(), mcfg.future_len);
       augment_and_recenter(batch->tensors, cfg.augmentation, draws.coin, draws.uniform);
       // Valid neighbour future points of this rank's share: the neighbour loss is a mean over
       // them, so ranks weight theirs by their share of the global count and the all-reduced
@@ -249,31 +278,37 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
                                   .any(-1)
                                   .sum()
                                   .item<double>();
-      const auto terms = batch_loss(net, norm, std::move(batch->tensors), device, draws, cfg.alpha_planning);
+      const auto terms =
+          batch_loss(net, norm, std::move(batch->tensors), device, draws, cfg.alpha_planning);
       torch::Tensor objective = terms.loss;
       if (dist.distributed()) {
         const double global = dist.average(nb_valid) * dist.world_size();
         const double w = global > 0.0 ? nb_valid * dist.world_size() / global : 0.0;
-        objective = terms.neighbor_prediction_loss * w + cfg.alpha_planning * terms.ego_planning_loss;
+        objective =
+            terms.neighbor_prediction_loss * w + cfg.alpha_planning * terms.ego_planning_loss;
       }
       opt.zero_grad();
       objective.backward();
       dist.average_gradients(net->parameters());
       double grad_norm = 0.0;
-      if (cfg.grad_clip > 0.0) grad_norm = torch::nn::utils::clip_grad_norm_(net->parameters(), cfg.grad_clip);
+      if (cfg.grad_clip > 0.0)
+        grad_norm = torch::nn::utils::clip_grad_norm_(net->parameters(), cfg.grad_clip);
       opt.step();
       if (ema) ema->update(*net);
       ++st.step;
       ++st.batch_in_epoch;
       const double loss = terms.loss.item<double>();
-      if (!std::isfinite(loss)) throw Error(fmt::format("training diverged: loss {} at step {}", loss, st.step));
+      if (!std::isfinite(loss))
+        throw Error(fmt::format("training diverged: loss {} at step {}", loss, st.step));
       window_loss += loss;
       ++window_steps;
       window_samples += static_cast<std::size_t>(cfg.batch_size);
       result.last_loss = loss;
-      const double since = std::chrono::duration<double>(std::chrono::steady_clock::now() - window_start).count();
+      const double since =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - window_start).count();
       const double rate = since > 0 ? static_cast<double>(window_samples) / since : 0.0;
-      progress.advance(1, fmt::format("epoch {} loss {:.4f} {:.1f} samples/s lr {:.2e}", st.epoch, loss, rate, lr));
+      progress.advance(1, fmt::format("epoch {} loss {:.4f} {:.1f} samples/s lr {:.2e}", st.epoch,
+                                      loss, rate, lr));
       if (st.step % cfg.log_every == 0) {
         const double mean_loss = dist.average(window_loss / static_cast<double>(window_steps));
         log({{"step", st.step},
@@ -284,7 +319,8 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
              {"grad_norm", grad_norm},
              {"lr", lr},
              {"samples_per_s", rate},
-             {"elapsed_s", std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count()}});
+             {"elapsed_s",
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count()}});
         result.samples_per_second = rate;
         window_loss = 0.0;
         window_steps = 0;
@@ -326,14 +362,20 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
         TensorMap vbatch = collate(ss);
         recenter(vbatch);
         // Fixed draws (epoch -1): the validation loss of every epoch sees the same noise.
-        const SampleDraws vd = draw(ids, cfg.seed + 1, -1, mcfg.predicted_agents(), mcfg.future_len);
-        sum += batch_loss(eval, norm, std::move(vbatch), device, vd, cfg.alpha_planning).loss.item<double>();
+        const SampleDraws vd =
+            draw(ids, cfg.seed + 1, -1, mcfg.predicted_agents(), mcfg.future_len);
+        sum += batch_loss(eval, norm, std::move(vbatch), device, vd, cfg.alpha_planning)
+                   .loss.item<double>();
         ++batches;
       }
       val_loss = batches > 0 ? sum / static_cast<double>(batches) : std::nan("");
       result.last_val_loss = val_loss;
     }
-    log({{"event", "epoch"}, {"step", st.step}, {"epoch", st.epoch}, {"val_loss", std::isfinite(val_loss) ? json(val_loss) : json(nullptr)}, {"lr", lr}});
+    log({{"event", "epoch"},
+         {"step", st.step},
+         {"epoch", st.epoch},
+         {"val_loss", std::isfinite(val_loss) ? json(val_loss) : json(nullptr)},
+         {"lr", lr}});
     ++st.epoch;
     st.batch_in_epoch = 0;
     result.epochs_completed = st.epoch;
@@ -342,7 +384,8 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
   checkpoint();
   progress.finish();
   result.steps = st.step;
-  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  result.seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   result.model = run / "model.dpt";
   log({{"event", "end"}, {"step", st.step}, {"seconds", result.seconds}});
   return result;

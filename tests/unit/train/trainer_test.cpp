@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -181,6 +182,14 @@ TEST_F(Trainer, ResumeRefusesAnotherConfigAndANewRunRefusesAnOldDirectory) {
   other.lr = 1e-4;
   EXPECT_THROW(train(other, dir_ / "run", true, quiet), ConfigError);
   EXPECT_THROW(train(c, dir_ / "nothing-here", true, quiet), DataError);
+  // Extending a run is a resume with more steps; config.json records the new length.
+  TrainConfig longer = c;
+  longer.max_steps = 4;
+  EXPECT_EQ(train(longer, dir_ / "run", true, quiet).steps, 4);
+  std::ifstream in(dir_ / "run" / "config.json");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  EXPECT_EQ(TrainConfig::from_json(ss.str(), "config.json").max_steps, 4);
 }
 
 TEST_F(Trainer, TwoRanksGiveTheWeightsOfOneProcess) {
