@@ -69,9 +69,11 @@ std::vector<double> edt_2d(const std::vector<std::uint8_t>& feature, std::int64_
   for (std::int64_t i = 0; i < w; ++i) {  // columns
     f.assign(static_cast<std::size_t>(h), 0.0);
     d.assign(static_cast<std::size_t>(h), 0.0);
-    for (std::int64_t j = 0; j < h; ++j) f[static_cast<std::size_t>(j)] = g[static_cast<std::size_t>(j * w + i)];
+    for (std::int64_t j = 0; j < h; ++j)
+      f[static_cast<std::size_t>(j)] = g[static_cast<std::size_t>(j * w + i)];
     edt_1d(f, d, v, z);
-    for (std::int64_t j = 0; j < h; ++j) g[static_cast<std::size_t>(j * w + i)] = f[static_cast<std::size_t>(j)];
+    for (std::int64_t j = 0; j < h; ++j)
+      g[static_cast<std::size_t>(j * w + i)] = f[static_cast<std::size_t>(j)];
   }
   for (std::int64_t j = 0; j < h; ++j) {  // rows
     f.assign(g.begin() + j * w, g.begin() + (j + 1) * w);
@@ -83,7 +85,8 @@ std::vector<double> edt_2d(const std::vector<std::uint8_t>& feature, std::int64_
 }
 
 // Fills the nodes of row j inside one ring set (outer + holes, even-odd) into `mask`.
-void fill_polygon(const geometry::Polygon& poly, const SdfGrid& g, std::vector<std::uint8_t>& mask) {
+void fill_polygon(const geometry::Polygon& poly, const SdfGrid& g,
+                  std::vector<std::uint8_t>& mask) {
   if (poly.empty()) return;
   double y_lo = kInf, y_hi = -kInf, x_lo = kInf, x_hi = -kInf;
   for (const auto& p : poly.outer) {
@@ -96,8 +99,10 @@ void fill_polygon(const geometry::Polygon& poly, const SdfGrid& g, std::vector<s
   const double x_max = g.x_min_m + static_cast<double>(g.width - 1) * res;
   const double y_max = g.y_min_m + static_cast<double>(g.height - 1) * res;
   if (y_hi < g.y_min_m || y_lo > y_max || x_hi < g.x_min_m || x_lo > x_max) return;
-  const auto j0 = std::max<std::int64_t>(0, static_cast<std::int64_t>(std::ceil((y_lo - g.y_min_m) / res)));
-  const auto j1 = std::min<std::int64_t>(g.height - 1, static_cast<std::int64_t>(std::floor((y_hi - g.y_min_m) / res)));
+  const auto j0 =
+      std::max<std::int64_t>(0, static_cast<std::int64_t>(std::ceil((y_lo - g.y_min_m) / res)));
+  const auto j1 = std::min<std::int64_t>(
+      g.height - 1, static_cast<std::int64_t>(std::floor((y_hi - g.y_min_m) / res)));
   std::vector<double> xs;
   auto crossings = [&](const std::vector<geometry::Vec2>& ring, double y) {
     const std::size_t n = ring.size();
@@ -117,8 +122,10 @@ void fill_polygon(const geometry::Polygon& poly, const SdfGrid& g, std::vector<s
     for (const auto& hole : poly.holes) crossings(hole, y);
     std::sort(xs.begin(), xs.end());
     for (std::size_t c = 0; c + 1 < xs.size(); c += 2) {
-      const auto i0 = std::max<std::int64_t>(0, static_cast<std::int64_t>(std::ceil((xs[c] - g.x_min_m) / res)));
-      const auto i1 = std::min<std::int64_t>(g.width - 1, static_cast<std::int64_t>(std::floor((xs[c + 1] - g.x_min_m) / res)));
+      const auto i0 = std::max<std::int64_t>(
+          0, static_cast<std::int64_t>(std::ceil((xs[c] - g.x_min_m) / res)));
+      const auto i1 = std::min<std::int64_t>(
+          g.width - 1, static_cast<std::int64_t>(std::floor((xs[c + 1] - g.x_min_m) / res)));
       for (std::int64_t i = i0; i <= i1; ++i) mask[static_cast<std::size_t>(j * g.width + i)] = 1;
     }
   }
@@ -126,7 +133,8 @@ void fill_polygon(const geometry::Polygon& poly, const SdfGrid& g, std::vector<s
 
 }  // namespace
 
-std::vector<std::uint8_t> rasterize(const std::vector<geometry::Polygon>& polygons, const SdfGrid& grid) {
+std::vector<std::uint8_t> rasterize(const std::vector<geometry::Polygon>& polygons,
+                                    const SdfGrid& grid) {
   grid.validate();
   std::vector<std::uint8_t> mask(static_cast<std::size_t>(grid.width * grid.height), 0);
   for (const auto& p : polygons) fill_polygon(p, grid, mask);
@@ -139,7 +147,8 @@ torch::Tensor sdf_from_mask(const std::vector<std::uint8_t>& inside, const SdfGr
   TORCH_CHECK(static_cast<std::int64_t>(inside.size()) == w * h, "sdf_from_mask: mask has ",
               inside.size(), " nodes, the grid ", w * h);
   auto out = torch::zeros({h, w}, torch::kDouble);
-  const auto count = std::count_if(inside.begin(), inside.end(), [](std::uint8_t v) { return v != 0; });
+  const auto count =
+      std::count_if(inside.begin(), inside.end(), [](std::uint8_t v) { return v != 0; });
   if (count == 0 || count == static_cast<std::int64_t>(inside.size())) return out;
   std::vector<std::uint8_t> outside(inside.size());
   for (std::size_t i = 0; i < inside.size(); ++i) outside[i] = inside[i] ? 0 : 1;
@@ -148,12 +157,14 @@ torch::Tensor sdf_from_mask(const std::vector<std::uint8_t>& inside, const SdfGr
   const double res = grid.resolution_m;
   auto* o = out.data_ptr<double>();
   for (std::size_t i = 0; i < inside.size(); ++i) {
-    o[i] = inside[i] ? -(std::sqrt(to_outside[i]) - 0.5) * res : (std::sqrt(to_inside[i]) - 0.5) * res;
+    o[i] =
+        inside[i] ? -(std::sqrt(to_outside[i]) - 0.5) * res : (std::sqrt(to_inside[i]) - 0.5) * res;
   }
   return out;
 }
 
-torch::Tensor drivable_sdf(const scenario::Map& map, const geometry::Pose2& ego_pose, const SdfGrid& grid) {
+torch::Tensor drivable_sdf(const scenario::Map& map, const geometry::Pose2& ego_pose,
+                           const SdfGrid& grid) {
   grid.validate();
   std::vector<geometry::Polygon> local;
   auto add = [&](const geometry::Polygon& p) {
@@ -184,8 +195,10 @@ torch::Tensor sdf_lookup(const torch::Tensor& sdf, const SdfGrid& g, const torch
   const auto r = sdf.size(0), m = points.size(1), w = g.width, h = g.height;
   auto field = sdf.to(points.options()).detach().reshape({r, h * w});
   // Continuous node coordinates, clamped to the grid (the border is read beyond it).
-  auto gx = ((points.select(-1, 0) - g.x_min_m) / g.resolution_m).clamp(0.0, static_cast<double>(w - 1));
-  auto gy = ((points.select(-1, 1) - g.y_min_m) / g.resolution_m).clamp(0.0, static_cast<double>(h - 1));
+  auto gx =
+      ((points.select(-1, 0) - g.x_min_m) / g.resolution_m).clamp(0.0, static_cast<double>(w - 1));
+  auto gy =
+      ((points.select(-1, 1) - g.y_min_m) / g.resolution_m).clamp(0.0, static_cast<double>(h - 1));
   auto ix = gx.detach().floor().clamp(0, static_cast<double>(w - 2)).to(torch::kLong);
   auto iy = gy.detach().floor().clamp(0, static_cast<double>(h - 2)).to(torch::kLong);
   auto fx = gx - ix.to(gx.dtype()), fy = gy - iy.to(gy.dtype());

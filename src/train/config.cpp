@@ -2,9 +2,8 @@
 
 #include <algorithm>
 #include <fstream>
-#include <sstream>
-
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "dplan/core/error.hpp"
 
@@ -18,7 +17,6 @@ void AugmentationConfig::validate() const {
   }
   if (!(wheelbase_m > 0.0)) throw Error("AugmentationConfig: wheelbase_m must be > 0");
 }
-
 
 using nlohmann::json;
 
@@ -49,7 +47,8 @@ TrainConfig TrainConfig::named(const std::string& name) {
   } else {
     std::string known;
     for (const auto& n : names()) known += (known.empty() ? "" : ", ") + n;
-    throw ConfigError("training config", "name", "unknown config '" + name + "' (known: " + known + ", or a .json file)");
+    throw ConfigError("training config", "name",
+                      "unknown config '" + name + "' (known: " + known + ", or a .json file)");
   }
   return c;
 }
@@ -113,11 +112,34 @@ TrainConfig TrainConfig::from_json(const std::string& text, const std::string& o
       throw ConfigError(origin, prefix + key, std::string("wrong type: ") + e.what());
     }
   };
-  static const std::vector<std::string> known{
-      "name", "data", "split", "val_data", "val_split", "stride_steps", "max_scenarios", "max_val_samples",
-      "workers", "model", "dropout", "predicted_neighbors", "epochs", "max_steps", "batch_size", "lr",
-      "weight_decay", "warmup_epochs", "grad_clip", "ema", "ema_decay", "alpha_planning", "augmentation",
-      "seed", "device", "threads", "checkpoint_every", "log_every"};
+  static const std::vector<std::string> known{"name",
+                                              "data",
+                                              "split",
+                                              "val_data",
+                                              "val_split",
+                                              "stride_steps",
+                                              "max_scenarios",
+                                              "max_val_samples",
+                                              "workers",
+                                              "model",
+                                              "dropout",
+                                              "predicted_neighbors",
+                                              "epochs",
+                                              "max_steps",
+                                              "batch_size",
+                                              "lr",
+                                              "weight_decay",
+                                              "warmup_epochs",
+                                              "grad_clip",
+                                              "ema",
+                                              "ema_decay",
+                                              "alpha_planning",
+                                              "augmentation",
+                                              "seed",
+                                              "device",
+                                              "threads",
+                                              "checkpoint_every",
+                                              "log_every"};
   for (auto it = j.begin(); it != j.end(); ++it) {
     if (std::find(known.begin(), known.end(), it.key()) == known.end()) {
       throw ConfigError(origin, it.key(), "unknown key");
@@ -182,13 +204,16 @@ void TrainConfig::validate() const {
   if (!(weight_decay >= 0.0)) throw ConfigError(o, "weight_decay", "must be >= 0");
   if (warmup_epochs < 0) throw ConfigError(o, "warmup_epochs", "must be >= 0");
   if (!(grad_clip >= 0.0)) throw ConfigError(o, "grad_clip", "must be >= 0");
-  if (!(ema_decay >= 0.0 && ema_decay < 1.0)) throw ConfigError(o, "ema_decay", "must be in [0, 1)");
+  if (!(ema_decay >= 0.0 && ema_decay < 1.0))
+    throw ConfigError(o, "ema_decay", "must be in [0, 1)");
   if (predicted_neighbors < 0) throw ConfigError(o, "predicted_neighbors", "must be >= 0");
   if (workers < 1) throw ConfigError(o, "workers", "must be >= 1");
   if (threads < 1) throw ConfigError(o, "threads", "must be >= 1");
   if (stride_steps < 1) throw ConfigError(o, "stride_steps", "must be >= 1");
-  if (checkpoint_every < 1 || log_every < 1) throw ConfigError(o, "checkpoint_every", "must be >= 1");
-  if (device != "cpu" && device.rfind("cuda", 0) != 0) throw ConfigError(o, "device", "expected cpu or cuda[:N]");
+  if (checkpoint_every < 1 || log_every < 1)
+    throw ConfigError(o, "checkpoint_every", "must be >= 1");
+  if (device != "cpu" && device.rfind("cuda", 0) != 0)
+    throw ConfigError(o, "device", "expected cpu or cuda[:N]");
   if (data.empty()) throw ConfigError(o, "data", "no training data given (--data STORE|NPZ_DIR)");
   try {
     augmentation.validate();

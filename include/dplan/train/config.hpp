@@ -17,26 +17,26 @@ namespace dplan::train {
 struct TrainConfig {
   std::string name = "cpu";
   // ---- data ----
-  std::string data;                 ///< scenario store or .npz directory
-  std::string split = "train";      ///< store: training split
-  std::string val_data;             ///< "" = the training store (its val_split); an .npz dir
+  std::string data;             ///< scenario store or .npz directory
+  std::string split = "train";  ///< store: training split
+  std::string val_data;         ///< "" = the training store (its val_split); an .npz dir
   std::string val_split = "val";
-  std::size_t stride_steps = 5;     ///< store: a sample every 0.5 s of each recording
-  std::size_t max_scenarios = 0;    ///< 0 = all
+  std::size_t stride_steps = 5;   ///< store: a sample every 0.5 s of each recording
+  std::size_t max_scenarios = 0;  ///< 0 = all
   std::size_t max_val_samples = 256;
-  int workers = 2;                  ///< feature-building threads
+  int workers = 2;  ///< feature-building threads
   // ---- model ----
-  std::string model = "small";      ///< ModelConfig name ("paper", "small", "tiny")
-  bool dropout = true;              ///< false: every dropout / DropPath rate 0 (ablation)
-  int predicted_neighbors = 10;     ///< jointly denoised neighbours (ablation: fewer)
+  std::string model = "small";   ///< ModelConfig name ("paper", "small", "tiny")
+  bool dropout = true;           ///< false: every dropout / DropPath rate 0 (ablation)
+  int predicted_neighbors = 10;  ///< jointly denoised neighbours (ablation: fewer)
   // ---- optimisation (the official recipe) ----
   int epochs = 20;
-  std::int64_t max_steps = 0;       ///< stop after this many optimiser steps (0 = no limit)
-  int batch_size = 32;              ///< global batch (split over ranks)
+  std::int64_t max_steps = 0;  ///< stop after this many optimiser steps (0 = no limit)
+  int batch_size = 32;         ///< global batch (split over ranks)
   double lr = 5e-4;
   double weight_decay = 0.01;
   int warmup_epochs = 5;
-  double grad_clip = 5.0;           ///< 0 = off
+  double grad_clip = 5.0;  ///< 0 = off
   bool ema = true;
   double ema_decay = 0.999;
   double alpha_planning = 1.0;      ///< loss = neighbour + alpha * ego
@@ -44,7 +44,7 @@ struct TrainConfig {
   std::uint64_t seed = 3407;
   // ---- run ----
   std::string device = "cpu";
-  int threads = 1;                  ///< intra-op threads per rank
+  int threads = 1;                      ///< intra-op threads per rank
   std::int64_t checkpoint_every = 500;  ///< steps (also at every epoch end and at the end)
   std::int64_t log_every = 10;          ///< steps per metrics.jsonl line
 

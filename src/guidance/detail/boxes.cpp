@@ -13,9 +13,10 @@ torch::Tensor edge_axes(const torch::Tensor& a, const torch::Tensor& b) {
   auto both = torch::broadcast_tensors({a, b});
   const auto& ea = both[0];
   const auto& eb = both[1];
-  auto axes = torch::stack({ea.select(-2, 1) - ea.select(-2, 0), ea.select(-2, 2) - ea.select(-2, 1),
-                            eb.select(-2, 1) - eb.select(-2, 0), eb.select(-2, 2) - eb.select(-2, 1)},
-                           -2);
+  auto axes =
+      torch::stack({ea.select(-2, 1) - ea.select(-2, 0), ea.select(-2, 2) - ea.select(-2, 1),
+                    eb.select(-2, 1) - eb.select(-2, 0), eb.select(-2, 2) - eb.select(-2, 1)},
+                   -2);
   return axes / axes.pow(2).sum(-1, true).clamp_min(1e-24).sqrt();
 }
 
@@ -47,9 +48,8 @@ torch::Tensor box_corners(const torch::Tensor& centre, const torch::Tensor& head
   auto n = torch::stack({-u.select(-1, 1), u.select(-1, 0)}, -1);  // left normal
   auto hl = (0.5 * length).unsqueeze(-1), hw = (0.5 * width).unsqueeze(-1);
   auto fwd = u * hl, left = n * hw;
-  return torch::stack({centre + fwd + left, centre - fwd + left, centre - fwd - left,
-                       centre + fwd - left},
-                      -2);
+  return torch::stack(
+      {centre + fwd + left, centre - fwd + left, centre - fwd - left, centre + fwd - left}, -2);
 }
 
 torch::Tensor box_signed_distance(const torch::Tensor& a, const torch::Tensor& b) {

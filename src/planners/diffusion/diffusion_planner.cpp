@@ -1,7 +1,6 @@
 #include "dplan/planners/diffusion_planner.hpp"
 
 #include <fmt/format.h>
-
 #include <torch/torch.h>
 
 #include <algorithm>
@@ -48,7 +47,8 @@ model::ModelInputs to_inputs(const features::FeatureSample& s) {
   const auto r = static_cast<int64_t>(d.route_num);
   model::ModelInputs in;
   in.ego_current_state = floats(s.ego_current_state, {10});
-  in.neighbor_agents_past = floats(s.neighbor_agents_past, {a, static_cast<int64_t>(d.time_len), 11});
+  in.neighbor_agents_past =
+      floats(s.neighbor_agents_past, {a, static_cast<int64_t>(d.time_len), 11});
   in.static_objects = floats(s.static_objects, {static_cast<int64_t>(d.static_num), 10});
   in.lanes = floats(s.lanes, {l, p, 12});
   in.lanes_speed_limit = floats(s.lanes_speed_limit, {l, 1});
@@ -69,10 +69,12 @@ void DiffusionPlannerConfig::validate() const {
   auto require = [](bool ok, const char* field, const std::string& what) {
     if (!ok) throw ConfigError("diffusion planner", field, what);
   };
-  require(device == "cpu" || device.rfind("cuda", 0) == 0, "device", "cpu or cuda[:N], got '" + device + "'");
+  require(device == "cpu" || device.rfind("cuda", 0) == 0, "device",
+          "cpu or cuda[:N], got '" + device + "'");
   require(threads >= 0, "threads", "must be >= 0");
   require(samples >= 1 && samples <= 256, "samples", "must be in [1, 256]");
-  require(std::isfinite(temperature) && temperature >= 0.0, "temperature", "must be finite and >= 0");
+  require(std::isfinite(temperature) && temperature >= 0.0, "temperature",
+          "must be finite and >= 0");
   require(solver_steps >= 1 && solver_steps <= 100, "solver_steps", "must be in [1, 100]");
 #ifdef DPLAN_HAVE_GUIDANCE
   if (!guide.empty()) (void)guidance::GuidanceConfig::from_specs(guide, guide_scale, guide_mode);
@@ -87,7 +89,8 @@ std::string default_checkpoint() {
 }
 
 sim::Trajectory trajectory_from_poses(const std::vector<geometry::Pose2>& poses,
-                                      const std::vector<sim::EgoDynamicState>& history, double dt_s) {
+                                      const std::vector<sim::EgoDynamicState>& history,
+                                      double dt_s) {
   if (history.empty()) throw Error("trajectory_from_poses: no ego history");
   if (poses.empty()) throw Error("trajectory_from_poses: no poses");
   const sim::EgoDynamicState& now = history.back();
@@ -129,8 +132,8 @@ sim::Trajectory trajectory_from_poses(const std::vector<geometry::Pose2>& poses,
   return sim::Trajectory(std::move(states));
 }
 
-sim::Trajectory braking_trajectory(const sim::EgoDynamicState& now, double horizon_s, double decel_mps2,
-                                   double dt_s) {
+sim::Trajectory braking_trajectory(const sim::EgoDynamicState& now, double horizon_s,
+                                   double decel_mps2, double dt_s) {
   std::vector<sim::EgoDynamicState> states;
   sim::EgoDynamicState start = now;
   if (!finite_pose(start.rear_axle)) start.rear_axle = {0.0, 0.0, 0.0};
@@ -175,7 +178,8 @@ DiffusionPlanner::DiffusionPlanner(DiffusionPlannerConfig config)
     throw DataError(config_.checkpoint, "",
                     "checkpoint not found (train one with `dplan train`, or set DPLAN_MODEL)");
   }
-  impl_->checkpoint = model::load_any_weights(config_.checkpoint, model::ModelConfig::named("paper"));
+  impl_->checkpoint =
+      model::load_any_weights(config_.checkpoint, model::ModelConfig::named("paper"));
   impl_->net = impl_->checkpoint.make_model(/*prefer_ema=*/true);
   impl_->net->eval();
   impl_->device = torch::Device(config_.device);
@@ -190,14 +194,16 @@ void DiffusionPlanner::set_guidance(const std::vector<std::string>& specs, doubl
 #ifdef DPLAN_HAVE_GUIDANCE
   std::unique_ptr<guidance::Guidance> g;
   if (!specs.empty()) {
-    g = std::make_unique<guidance::Guidance>(guidance::GuidanceConfig::from_specs(specs, scale, mode));
+    g = std::make_unique<guidance::Guidance>(
+        guidance::GuidanceConfig::from_specs(specs, scale, mode));
   }
   impl_->guidance = std::move(g);
 #else
   (void)scale;
   (void)mode;
   if (!specs.empty()) {
-    throw ConfigError("diffusion planner", "guide", "this build has no guidance module (DPLAN_SKIP_MODULES)");
+    throw ConfigError("diffusion planner", "guide",
+                      "this build has no guidance module (DPLAN_SKIP_MODULES)");
   }
 #endif
   config_.guide = specs;
@@ -207,7 +213,9 @@ void DiffusionPlanner::set_guidance(const std::vector<std::string>& specs, doubl
 
 DiffusionPlanner::~DiffusionPlanner() = default;
 
-void DiffusionPlanner::reseed(std::uint64_t seed) { impl_->generator = model::make_generator(seed); }
+void DiffusionPlanner::reseed(std::uint64_t seed) {
+  impl_->generator = model::make_generator(seed);
+}
 
 void DiffusionPlanner::initialize_impl(const sim::PlannerInitialization& init) {
   init_ = init;
@@ -215,8 +223,8 @@ void DiffusionPlanner::initialize_impl(const sim::PlannerInitialization& init) {
   reseed(config_.seed);
 }
 
-DiffusionPlan DiffusionPlanner::plan_sample(const features::FeatureSample& sample, std::int64_t now_us,
-                                            const scenario::Map* map) {
+DiffusionPlan DiffusionPlanner::plan_sample(const features::FeatureSample& sample,
+                                            std::int64_t now_us, const scenario::Map* map) {
   DiffusionPlan out;
   try {
     if (!finite_pose(sample.ego_pose)) throw Error("the sample has no ego pose");
@@ -236,7 +244,8 @@ DiffusionPlan DiffusionPlanner::plan_sample(const features::FeatureSample& sampl
       }
     }
     torch::NoGradGuard no_grad;
-    const model::ModelInputs in = impl_->checkpoint.normalization.observation.apply(raw).to(impl_->device);
+    const model::ModelInputs in =
+        impl_->checkpoint.normalization.observation.apply(raw).to(impl_->device);
     model::PlanOptions opt;
     opt.samples = config_.samples;
     opt.sampler.temperature = config_.temperature;
@@ -248,7 +257,9 @@ DiffusionPlan DiffusionPlanner::plan_sample(const features::FeatureSample& sampl
       if (impl_->guidance->needs_map()) {
         if (map == nullptr) throw Error("drivable-area guidance needs the map");
         scene->grid = impl_->guidance->sdf_grid();
-        scene->sdf = guidance::drivable_sdf(*map, sample.ego_pose, scene->grid).to(torch::kFloat).unsqueeze(0);
+        scene->sdf = guidance::drivable_sdf(*map, sample.ego_pose, scene->grid)
+                         .to(torch::kFloat)
+                         .unsqueeze(0);
       }
       *scene = scene->to(impl_->device);
       opt.guidance = impl_->guidance->hook(*scene);
@@ -265,8 +276,10 @@ DiffusionPlan DiffusionPlanner::plan_sample(const features::FeatureSample& sampl
       }
     }
 #endif
-    const torch::Tensor pred = r.prediction.to(torch::kCPU).to(torch::kDouble).contiguous();  // [K, 11, 80, 4]
-    if (!torch::isfinite(pred).all().item<bool>()) throw Error("the model produced non-finite values");
+    const torch::Tensor pred =
+        r.prediction.to(torch::kCPU).to(torch::kDouble).contiguous();  // [K, 11, 80, 4]
+    if (!torch::isfinite(pred).all().item<bool>())
+      throw Error("the model produced non-finite values");
     const auto k = pred.size(0);
     const auto agents = pred.size(1);
     const auto len = pred.size(2);
@@ -276,10 +289,12 @@ DiffusionPlan DiffusionPlanner::plan_sample(const features::FeatureSample& sampl
       const double x = acc[b][a][i][0], y = acc[b][a][i][1];
       const double h = std::atan2(acc[b][a][i][3], acc[b][a][i][2]);
       const double c = std::cos(frame.heading), s = std::sin(frame.heading);
-      return geometry::Pose2{frame.x + c * x - s * y, frame.y + s * x + c * y, geometry::wrap_angle(frame.heading + h)};
+      return geometry::Pose2{frame.x + c * x - s * y, frame.y + s * x + c * y,
+                             geometry::wrap_angle(frame.heading + h)};
     };
     out.times_us.resize(static_cast<std::size_t>(len));
-    for (int64_t i = 0; i < len; ++i) out.times_us[static_cast<std::size_t>(i)] = now_us + (i + 1) * 100000;
+    for (int64_t i = 0; i < len; ++i)
+      out.times_us[static_cast<std::size_t>(i)] = now_us + (i + 1) * 100000;
     for (int64_t b = 0; b < k; ++b) {
       std::vector<geometry::Pose2> poses;
       poses.reserve(static_cast<std::size_t>(len));
@@ -296,10 +311,10 @@ DiffusionPlan DiffusionPlanner::plan_sample(const features::FeatureSample& sampl
         const double x = acc[0][0][i][0], y = acc[0][0][i][1];
         const double step = std::hypot(x - prev.x, y - prev.y);
         if (step > 500.0) {
-          throw Error(fmt::format("the plan is not dynamically sane: it moves {:.1f} m between "
-                                  "{:.1f} s and {:.1f} s",
-                                  step, 0.1 * static_cast<double>(i),
-                                  0.1 * static_cast<double>(i + 1)));
+          throw Error(
+              fmt::format("the plan is not dynamically sane: it moves {:.1f} m between "
+                          "{:.1f} s and {:.1f} s",
+                          step, 0.1 * static_cast<double>(i), 0.1 * static_cast<double>(i + 1)));
         }
         prev = {x, y, 0.0};
       }
@@ -329,8 +344,8 @@ sim::PlannerOutput DiffusionPlanner::compute_impl(const sim::PlannerInput& input
   const sim::EgoDynamicState& now = input.ego();
   DiffusionPlan plan;
   try {
-    const features::FeatureSample s =
-        features::build_features(features::from_planner_input(input, init_, config_.features), config_.features);
+    const features::FeatureSample s = features::build_features(
+        features::from_planner_input(input, init_, config_.features), config_.features);
     plan = plan_sample(s, now.time_us, init_.map);
   } catch (const std::exception& e) {
     plan.status = sim::PlanStatus::kFallback;
@@ -338,7 +353,8 @@ sim::PlannerOutput DiffusionPlanner::compute_impl(const sim::PlannerInput& input
   }
   if (plan.status == sim::PlanStatus::kOk) {
     try {
-      const std::vector<sim::EgoDynamicState> history(input.ego_history->begin(), input.ego_history->end());
+      const std::vector<sim::EgoDynamicState> history(input.ego_history->begin(),
+                                                      input.ego_history->end());
       out.trajectory = trajectory_from_poses(plan.ego, history, 0.1);
       out.predictions = std::move(plan.predictions);
       return out;

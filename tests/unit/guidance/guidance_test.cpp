@@ -1,6 +1,8 @@
 // The guidance mechanism and the --guide specs: the x0 update in both modes against its closed
 // form, windows and scale, row independence (batch > 1, K samples), guided sampling lowering the
 // final energy relative to unguided sampling from the same noise, and the spec parser's errors.
+#include "dplan/guidance/guidance.hpp"
+
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
@@ -9,7 +11,6 @@
 #include "dplan/core/error.hpp"
 #include "dplan/diffusion/dpm_solver.hpp"
 #include "dplan/guidance/energies.hpp"
-#include "dplan/guidance/guidance.hpp"
 #include "dplan/model/inference.hpp"
 #include "dplan/model/normalizer.hpp"
 #include "unit/model/model_test_util.hpp"
@@ -53,7 +54,8 @@ TEST(GuideSpec, ParsesNamesWeightsParametersWindowsAndModes) {
   EXPECT_EQ(make_energy(parse_guide_spec("collision:2,r=3"))->name(), "collision");
 }
 
-void expect_config_error(const std::string& spec, const std::string& field, const std::string& needle) {
+void expect_config_error(const std::string& spec, const std::string& field,
+                         const std::string& needle) {
   try {
     (void)parse_guide_spec(spec);
     ADD_FAILURE() << spec << " was accepted";
@@ -85,7 +87,8 @@ TEST(GuideSpec, BadSpecsNameTheBadField) {
 }
 
 TEST(GuidanceConfig, FromSpecsAndBadModes) {
-  auto c = GuidanceConfig::from_specs({"collision:1.0", "speed:0.5,v_low=10,v_high=14", "comfort", "drivable"}, 2.0, "x0");
+  auto c = GuidanceConfig::from_specs(
+      {"collision:1.0", "speed:0.5,v_low=10,v_high=14", "comfort", "drivable"}, 2.0, "x0");
   EXPECT_EQ(c.energies.size(), 4u);
   EXPECT_DOUBLE_EQ(c.scale, 2.0);
   EXPECT_EQ(c.mode, GuidanceMode::kStraightThrough);
@@ -108,7 +111,8 @@ struct Gaussian {
   diffusion::VpSde sde;
   torch::Tensor d() const {  // [81 * 4]
     auto k = torch::arange(0, 81, mu.options()) * 0.1 / 20.0;
-    return torch::stack({k, torch::zeros_like(k), torch::zeros_like(k), torch::zeros_like(k)}, -1).view(-1);
+    return torch::stack({k, torch::zeros_like(k), torch::zeros_like(k), torch::zeros_like(k)}, -1)
+        .view(-1);
   }
   torch::Tensor denoise(const torch::Tensor& x, double t) const {
     const double a = sde.alpha(t), s = sde.sigma(t);
@@ -129,13 +133,14 @@ torch::Tensor plan_mean(const std::vector<double>& speeds) {
   std::vector<torch::Tensor> rows;
   auto k = torch::arange(0, 81, kDouble) * 0.1;
   for (double v : speeds) {
-    rows.push_back(torch::stack({v * k, torch::zeros_like(k), torch::ones_like(k), torch::zeros_like(k)}, -1));
+    rows.push_back(
+        torch::stack({v * k, torch::zeros_like(k), torch::ones_like(k), torch::zeros_like(k)}, -1));
   }
   return state().apply(torch::stack(rows).unsqueeze(1));  // [R, 1, 81, 4]
 }
 
-model::GuidanceStep step_for(const Gaussian& g, const torch::Tensor& x, double t, std::int64_t index,
-                             const model::StateNormalizer& st) {
+model::GuidanceStep step_for(const Gaussian& g, const torch::Tensor& x, double t,
+                             std::int64_t index, const model::StateNormalizer& st) {
   model::GuidanceStep s;
   s.x_t = x;
   s.t = t;
@@ -160,7 +165,8 @@ torch::Tensor sample(const Gaussian& g, const torch::Tensor& noise, const model:
     if (!hook) return g.denoise(x, t);
     return hook(step_for(g, x, t, i, st));
   };
-  return diffusion::dpm_solver_sample(denoiser, x_T, cfg, diffusion::impose_current_states(current));
+  return diffusion::dpm_solver_sample(denoiser, x_T, cfg,
+                                      diffusion::impose_current_states(current));
 }
 
 double speed_energy_of(const torch::Tensor& x0, std::int64_t row = -1) {
@@ -175,7 +181,8 @@ TEST(GuidanceMechanism, TheX0UpdateInBothModesMatchesItsClosedForm) {
   g.mu = plan_mean({6.0});
   const auto st = state();
   const double t = 0.3, scale = 0.7;
-  auto x = g.sde.alpha(t) * g.mu + g.sde.sigma(t) * torch::randn(g.mu.sizes(), model::make_generator(1)).to(torch::kDouble);
+  auto x = g.sde.alpha(t) * g.mu +
+           g.sde.sigma(t) * torch::randn(g.mu.sizes(), model::make_generator(1)).to(torch::kDouble);
   auto x0_hat = g.denoise(x, t);
   // dE/dx0 (normalized) directly.
   // Straight through, the speed energy's gradient is taken in acceleration space.
@@ -295,7 +302,8 @@ TEST_F(NetFixture, GuidedPlansWithKSamplesAndTwoScenesMatchSeparatePlans) {
   auto raw1 = raw(3), raw2 = raw(4);
   auto both_raw = test::concat(raw1, raw2);
   auto in = norm.observation.apply(both_raw);
-  Guidance guidance(GuidanceConfig::from_specs({"collision:1,r=3", "speed:1,v_low=3,v_high=4", "comfort"}, 1.0));
+  Guidance guidance(
+      GuidanceConfig::from_specs({"collision:1,r=3", "speed:1,v_low=3,v_high=4", "comfort"}, 1.0));
   model::PlanOptions opt;
   opt.samples = 2;
   opt.skip_missing_neighbors = false;
@@ -309,12 +317,14 @@ TEST_F(NetFixture, GuidedPlansWithKSamplesAndTwoScenesMatchSeparatePlans) {
   model::PlanOptions one;
   one.skip_missing_neighbors = false;
   one.guidance = guidance.hook(scene_from_inputs(raw2));
-  auto s = model::plan_with_noise(net, norm.state, norm.observation.apply(raw2), one, noise.slice(0, 3, 4));
+  auto s = model::plan_with_noise(net, norm.state, norm.observation.apply(raw2), one,
+                                  noise.slice(0, 3, 4));
   EXPECT_TRUE(test::all_close(r.prediction[3], s.prediction[0], 5e-4, 1e-4));
   // And guidance changed the plan.
   model::PlanOptions plain = one;
   plain.guidance = nullptr;
-  auto u = model::plan_with_noise(net, norm.state, norm.observation.apply(raw2), plain, noise.slice(0, 3, 4));
+  auto u = model::plan_with_noise(net, norm.state, norm.observation.apply(raw2), plain,
+                                  noise.slice(0, 3, 4));
   EXPECT_GT(test::max_abs_diff(u.prediction, s.prediction), 1e-4);
 }
 
