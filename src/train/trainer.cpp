@@ -156,14 +156,11 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
         throw ConfigError(config_path.string(), "",
                           "--resume with a different config than the run's config.json");
       }
-      write_file_atomic(config_path, cfg.to_json() + "\n");
-    } else {
-      if (fs::exists(state_path)) {
-        throw ConfigError(run.string(), "",
-                          "the run directory already holds a training run (use --resume)");
-      }
-      write_file_atomic(config_path, cfg.to_json() + "\n");
+    } else if (fs::exists(state_path)) {
+      throw ConfigError(run.string(), "",
+                        "the run directory already holds a training run (use --resume)");
     }
+    write_file_atomic(config_path, cfg.to_json() + "\n");  // a resume records its new length
   }
   dist.barrier();
 

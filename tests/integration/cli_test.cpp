@@ -195,12 +195,7 @@ TEST(Cli, WorldBuildKilledWithSigkillLeavesTheStoreAsItWas) {
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(1);
   auto workers_alive = [&] {
     for (const auto& e : std::filesystem::directory_iterator("/proc")) {
-      std::string cmdline;
-      try {
-        cmdline = test::read_file(e.path() / "cmdline");
-      } catch (...) {
-        continue;  // not a process, or it ended
-      }
+      std::string cmdline = test::read_file(e.path() / "cmdline");  // "" when not a process
       for (char& c : cmdline) c = c == '\0' ? ' ' : c;
       if (cmdline.find("--out " + store + " ") != std::string::npos) return true;
     }

@@ -129,7 +129,11 @@ bool kill_dplan_when(const std::vector<std::string>& args, const std::function<b
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
   while (!ready()) {
     if (waitpid(pid, &status, WNOHANG) == pid) return false;
-    if (std::chrono::steady_clock::now() > deadline) break;
+    if (std::chrono::steady_clock::now() > deadline) {
+      kill(pid, SIGKILL);
+      waitpid(pid, &status, 0);
+      return false;  // it was never ready: not the kill the caller asked for
+    }
     std::this_thread::sleep_for(std::chrono::milliseconds(1));
   }
   std::this_thread::sleep_for(extra_delay);
