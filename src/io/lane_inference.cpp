@@ -617,8 +617,7 @@ InferredMap infer_map(const RawMap& raw, const LaneInferenceOptions& opt) {
     Polygon p = c.polygon.normalized();
     if (!p.empty()) out.data.crosswalks.push_back({new_id(), c.source_id, std::move(p)});
   }
-  for (std::size_t i = 0; i < lanes.size(); ++i) {
-    const Work& w = lanes[i];
+  for (auto& w : lanes) {
     bool wider = false;
     for (std::size_t k = 0; k < w.wl.size(); ++k) {
       wider = wider || w.road_l[k] > w.wl[k] + 0.2 || w.road_r[k] > w.wr[k] + 0.2;

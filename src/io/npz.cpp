@@ -497,7 +497,7 @@ std::vector<std::uint8_t> read_all(const std::filesystem::path& path) {
 
 // An empty zip archive: just the end-of-central-directory record (libzip writes nothing at all
 // for an archive without members; NumPy's np.savez() with no arrays writes this).
-const std::uint8_t kEmptyZip[22] = {'P', 'K', 5, 6};
+constexpr std::uint8_t kEmptyZip[22] = {'P', 'K', 5, 6};
 
 }  // namespace
 

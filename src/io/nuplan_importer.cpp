@@ -487,6 +487,8 @@ class ResultSet {
   ResultSet(GDALDataset& ds, OGRLayer* layer) : ds_(ds), layer_(layer) {}
   ResultSet(const ResultSet&) = delete;
   ResultSet& operator=(const ResultSet&) = delete;
+  ResultSet(ResultSet&&) = delete;
+  ResultSet& operator=(ResultSet&&) = delete;
   ~ResultSet() {
     if (layer_ != nullptr) ds_.ReleaseResultSet(layer_);
   }
@@ -950,7 +952,7 @@ RawMap GpkgReader::read(const geometry::Aabb& region, ImportReport& report,
   OGRLayer* baselines = layer("baseline_paths", true);
   OGRLayer* connector_polys = layer("gen_lane_connectors_scaled_width_polygons", false);
   if (connector_polys == nullptr) {
-    notes_.push_back(
+    notes_.emplace_back(
         "map: no gen_lane_connectors_scaled_width_polygons layer; connector polygons built "
         "from their boundaries");
   }
@@ -1209,7 +1211,7 @@ fs::path resolve_map(const ImportOptions& options, const LogInfo& log, const std
       if (!entry.is_object() || !entry.contains("version") || !entry["version"].is_string()) {
         throw DataError(json_path.string(), name + ".version", "expected a string");
       }
-      const fs::path p = root / name / entry["version"].get<std::string>() / "map.gpkg";
+      fs::path p = root / name / entry["version"].get<std::string>() / "map.gpkg";
       if (fs::is_regular_file(p, ec)) {
         notes.push_back("map: " + p.string() + " (version from nuplan-maps-v1.0.json)");
         return p;
@@ -1284,10 +1286,8 @@ bool near_path(const geometry::Aabb& b, const PathSamples& path, double r) {
 
 bool polygon_near(const Polygon& poly, const PathSamples& path, double r) {
   if (poly.empty() || !near_path(poly.bounds(), path, r)) return false;
-  for (const Vec2& p : path.points) {
-    if (poly.distance(p) <= r) return true;
-  }
-  return false;
+  return std::any_of(path.points.begin(), path.points.end(),
+                     [&](const Vec2& p) { return poly.distance(p) <= r; });
 }
 
 bool line_near(const std::vector<Vec2>& pts, const PathSamples& path, double r) {
@@ -1299,10 +1299,8 @@ bool line_near(const std::vector<Vec2>& pts, const PathSamples& path, double r) 
   }
   if (!near_path(b, path, r)) return false;
   const Polyline line(pts);
-  for (const Vec2& p : path.points) {
-    if (line.project(p).distance <= r) return true;
-  }
-  return false;
+  return std::any_of(path.points.begin(), path.points.end(),
+                     [&](const Vec2& p) { return line.project(p).distance <= r; });
 }
 
 // A boundary in the driving direction of `center` (nuPlan stores shared boundaries either way).
@@ -1387,6 +1385,286 @@ std::vector<ElementId> expert_lanes(const scenario::Map& map, const scenario::Eg
   return out;
 }
 
+// Indexes over a raw map for the crop of each scenario.
+struct RawMapIndex {
+  std::unordered_map<Fid, std::vector<const GConnector*>> conn_by_exit, conn_by_entry,
+      conn_by_group;
+  std::unordered_map<Fid, std::vector<const GLane*>> lanes_by_group;
+  std::unordered_map<Fid, std::vector<const GBlock*>> rbc_by_from, rbc_by_to;
+  std::unordered_map<Fid, std::vector<Fid>> conns_by_stop;
+  std::unordered_set<Fid> signalised;  // connectors with a traffic_light_status row in this log
+
+  explicit RawMapIndex(const RawMap& raw) {
+    for (const GConnector& c : raw.connectors) {
+      if (c.exit_lane) conn_by_exit[*c.exit_lane].push_back(&c);
+      if (c.entry_lane) conn_by_entry[*c.entry_lane].push_back(&c);
+      if (c.group) conn_by_group[*c.group].push_back(&c);
+      for (Fid s : c.stop_lines) conns_by_stop[s].push_back(c.fid);
+    }
+    for (const GLane& l : raw.lanes) {
+      if (l.group) lanes_by_group[*l.group].push_back(&l);
+    }
+    for (const GBlock& b : raw.roadblock_connectors) {
+      if (b.from) rbc_by_from[*b.from].push_back(&b);
+      if (b.to) rbc_by_to[*b.to].push_back(&b);
+    }
+  }
+};
+
+// The map elements within `radius` of the ego path, in the scenario frame (`origin` subtracted).
+scenario::MapData crop_map(const RawMap& raw, RawMapIndex& index, const PathSamples& path,
+                           double radius, Vec2 origin, double default_lane_width_m,
+                           ImportReport& report, const std::string& file,
+                           const std::string& scenario_id) {
+  const IdMap& ids = raw.ids;
+  auto& conn_by_exit = index.conn_by_exit;
+  auto& conn_by_entry = index.conn_by_entry;
+  auto& conn_by_group = index.conn_by_group;
+  auto& lanes_by_group = index.lanes_by_group;
+  auto& rbc_by_from = index.rbc_by_from;
+  auto& rbc_by_to = index.rbc_by_to;
+  auto& conns_by_stop = index.conns_by_stop;
+  const auto& signalised = index.signalised;
+  scenario::MapData md;
+  std::unordered_set<Fid> kept_lanes, kept_conns, kept_blocks, kept_rbcs, kept_stops, kept_inters;
+  std::size_t lanes_without_baseline = 0;
+  for (const GLane& l : raw.lanes) {
+    const auto bl = raw.lane_baselines.find(l.fid);
+    if (bl == raw.lane_baselines.end()) {
+      if (polygon_near(l.polygon, path, radius)) ++lanes_without_baseline;
+      continue;
+    }
+    if (l.polygon.empty() ? line_near(bl->second.points, path, radius)
+                          : polygon_near(l.polygon, path, radius)) {
+      kept_lanes.insert(l.fid);
+    }
+  }
+  if (lanes_without_baseline > 0) {
+    report.skip(file, scenario_id,
+                fmt::format("{} lanes have no baseline path (their centerline); left out",
+                            lanes_without_baseline));
+  }
+  for (const GConnector& c : raw.connectors) {
+    const auto bl = raw.connector_baselines.find(c.fid);
+    const auto& pts = bl != raw.connector_baselines.end() ? bl->second.points : c.line;
+    if (pts.size() >= 2 && line_near(pts, path, radius)) kept_conns.insert(c.fid);
+  }
+  for (const GBlock& b : raw.roadblocks) {
+    if (polygon_near(b.polygon, path, radius)) kept_blocks.insert(b.fid);
+  }
+  for (const GBlock& b : raw.roadblock_connectors) {
+    if (polygon_near(b.polygon, path, radius)) kept_rbcs.insert(b.fid);
+  }
+  for (const GStop& s : raw.stop_lines) {
+    if (polygon_near(s.polygon, path, radius)) kept_stops.insert(s.fid);
+  }
+  for (const GArea& a : raw.intersections) {
+    if (std::any_of(a.parts.begin(), a.parts.end(),
+                    [&](const Polygon& p) { return polygon_near(p, path, radius); })) {
+      kept_inters.insert(a.fid);
+    }
+  }
+
+  auto add_boundaries = [&](scenario::Lane& lane, std::optional<Fid> left, std::optional<Fid> right,
+                            const std::vector<Vec2>& center_global) {
+    for (auto [fid, target] :
+         {std::pair{left, &lane.left_boundary}, std::pair{right, &lane.right_boundary}}) {
+      if (!fid) continue;
+      auto it = raw.boundaries.find(*fid);
+      if (it == raw.boundaries.end() || it->second.size() < 2) continue;
+      *target = Polyline(shifted(oriented(it->second, center_global), origin));
+    }
+  };
+
+  for (const GLane& g : raw.lanes) {
+    if (kept_lanes.count(g.fid) == 0) continue;
+    const auto& center = raw.lane_baselines.at(g.fid).points;
+    scenario::Lane l;
+    l.id = ids.id(kLanes, g.fid);
+    l.source_id = std::to_string(g.fid);
+    l.type = scenario::LaneType::kSurfaceStreet;
+    l.centerline = Polyline(shifted(center, origin));
+    add_boundaries(l, g.left, g.right, center);
+    l.polygon = shifted(g.polygon, origin);
+    if (l.polygon.empty() && l.left_boundary.size() >= 2 && l.right_boundary.size() >= 2) {
+      l.polygon =
+          geometry::polygon_from_boundaries(l.left_boundary.points(), l.right_boundary.points())
+              .normalized();
+    }
+    l.width_m = lane_width(l, default_lane_width_m);
+    if (g.speed && *g.speed > 0.0) l.speed_limit_mps = *g.speed;
+    if (g.group) l.roadblock_id = ids.id(kRoadblocks, *g.group);
+    // Topology is explicit: a lane's outgoing connectors leave it (exit_lane_fid), its
+    // incoming ones enter it (entry_lane_fid); devkit lane.py.
+    if (auto it = conn_by_entry.find(g.fid); it != conn_by_entry.end()) {
+      for (const GConnector* c : it->second) l.incoming.push_back(ids.id(kConnectors, c->fid));
+    }
+    if (auto it = conn_by_exit.find(g.fid); it != conn_by_exit.end()) {
+      for (const GConnector* c : it->second) l.outgoing.push_back(ids.id(kConnectors, c->fid));
+    }
+    if (g.group && g.index) {
+      for (const GLane* o : lanes_by_group[*g.group]) {
+        if (!o->index || kept_lanes.count(o->fid) == 0) continue;
+        if (*o->index == *g.index - 1) l.left_neighbor = ids.id(kLanes, o->fid);
+        if (*o->index == *g.index + 1) l.right_neighbor = ids.id(kLanes, o->fid);
+      }
+    }
+    md.lanes.push_back(std::move(l));
+  }
+
+  std::size_t inferred_polygons = 0;
+  for (const GConnector& g : raw.connectors) {
+    if (kept_conns.count(g.fid) == 0) continue;
+    const auto bl = raw.connector_baselines.find(g.fid);
+    const bool own_line = bl == raw.connector_baselines.end();
+    const auto& center = own_line ? g.line : bl->second.points;
+    if (own_line) {
+      report.infer(file, scenario_id,
+                   fmt::format("lane connector {}: no baseline path; its own LINESTRING is the "
+                               "centerline",
+                               g.fid));
+    }
+    scenario::Lane l;
+    l.id = ids.id(kConnectors, g.fid);
+    l.source_id = std::to_string(g.fid);
+    l.is_connector = true;
+    l.type = scenario::LaneType::kSurfaceStreet;
+    l.centerline = Polyline(shifted(center, origin));
+    const auto poly = raw.connector_polygons.find(g.fid);
+    if (poly != raw.connector_polygons.end()) {
+      add_boundaries(l, poly->second.left, poly->second.right, center);
+      l.polygon = shifted(poly->second.polygon, origin);
+    }
+    if (l.polygon.empty()) {
+      ++inferred_polygons;
+      l.polygon = l.left_boundary.size() >= 2 && l.right_boundary.size() >= 2
+                      ? geometry::polygon_from_boundaries(l.left_boundary.points(),
+                                                          l.right_boundary.points())
+                            .normalized()
+                      : offset_polygon(l.centerline.points(), 0.5 * default_lane_width_m);
+    }
+    l.width_m = lane_width(l, default_lane_width_m);
+    if (g.speed && *g.speed > 0.0) l.speed_limit_mps = *g.speed;
+    if (g.group) l.roadblock_id = ids.id(kRoadblockConnectors, *g.group);
+    // exit_lane_fid is the lane the connector leaves (its incoming edge), entry_lane_fid the
+    // lane it enters (its outgoing edge).
+    if (g.exit_lane) l.incoming.push_back(ids.id(kLanes, *g.exit_lane));
+    if (g.entry_lane) l.outgoing.push_back(ids.id(kLanes, *g.entry_lane));
+    if (!g.stop_lines.empty() || signalised.count(g.fid) != 0)
+      l.traffic_light_link = std::to_string(g.fid);
+    for (Fid s : g.stop_lines) {
+      if (kept_stops.count(s) != 0) l.stop_line_ids.push_back(ids.id(kStopLines, s));
+    }
+    md.lane_connectors.push_back(std::move(l));
+  }
+  if (inferred_polygons > 0) {
+    report.infer(file, scenario_id,
+                 fmt::format("{} lane connectors have no scaled-width polygon; built from their "
+                             "boundaries or centerline",
+                             inferred_polygons));
+  }
+
+  for (const GBlock& g : raw.roadblocks) {
+    if (kept_blocks.count(g.fid) == 0) continue;
+    scenario::Roadblock b;
+    b.id = ids.id(kRoadblocks, g.fid);
+    b.source_id = std::to_string(g.fid);
+    b.polygon = shifted(g.polygon, origin);
+    std::vector<const GLane*> members = lanes_by_group[g.fid];
+    std::sort(members.begin(), members.end(), [](const GLane* a, const GLane* c) {
+      return std::make_pair(a->index.value_or(0), a->fid) <
+             std::make_pair(c->index.value_or(0), c->fid);
+    });
+    for (const GLane* l : members) b.lane_ids.push_back(ids.id(kLanes, l->fid));
+    for (const GBlock* c : rbc_by_to[g.fid])
+      b.incoming.push_back(ids.id(kRoadblockConnectors, c->fid));
+    for (const GBlock* c : rbc_by_from[g.fid])
+      b.outgoing.push_back(ids.id(kRoadblockConnectors, c->fid));
+    md.roadblocks.push_back(std::move(b));
+  }
+  for (const GBlock& g : raw.roadblock_connectors) {
+    if (kept_rbcs.count(g.fid) == 0) continue;
+    scenario::Roadblock b;
+    b.id = ids.id(kRoadblockConnectors, g.fid);
+    b.source_id = std::to_string(g.fid);
+    b.is_connector = true;
+    b.polygon = shifted(g.polygon, origin);
+    std::vector<const GConnector*> members = conn_by_group[g.fid];
+    std::sort(members.begin(), members.end(),
+              [](const GConnector* a, const GConnector* c) { return a->fid < c->fid; });
+    for (const GConnector* c : members) b.lane_ids.push_back(ids.id(kConnectors, c->fid));
+    if (g.from) b.incoming.push_back(ids.id(kRoadblocks, *g.from));
+    if (g.to) b.outgoing.push_back(ids.id(kRoadblocks, *g.to));
+    if (g.intersection && kept_inters.count(*g.intersection) != 0) {
+      b.intersection_id = ids.id(kIntersections, *g.intersection);
+    }
+    md.roadblock_connectors.push_back(std::move(b));
+  }
+  for (const GStop& g : raw.stop_lines) {
+    if (kept_stops.count(g.fid) == 0) continue;
+    scenario::StopLine s;
+    s.id = ids.id(kStopLines, g.fid);
+    s.source_id = std::to_string(g.fid);
+    s.type = g.type;
+    s.polygon = shifted(g.polygon, origin);
+    std::set<ElementId> lanes;
+    for (Fid f : g.lanes) {
+      if (kept_lanes.count(f) != 0) lanes.insert(ids.id(kLanes, f));
+    }
+    for (Fid c : g.connectors) {
+      if (kept_conns.count(c) != 0) lanes.insert(ids.id(kConnectors, c));
+    }
+    for (Fid c : conns_by_stop[g.fid]) {
+      if (kept_conns.count(c) != 0) lanes.insert(ids.id(kConnectors, c));
+    }
+    s.lane_ids.assign(lanes.begin(), lanes.end());
+    md.stop_lines.push_back(std::move(s));
+  }
+  for (const GArea& g : raw.intersections) {
+    if (kept_inters.count(g.fid) == 0) continue;
+    scenario::Intersection x;
+    x.id = ids.id(kIntersections, g.fid);
+    x.source_id = std::to_string(g.fid);
+    x.type = g.type >= 0 && g.type <= 5 ? static_cast<scenario::IntersectionType>(g.type)
+                                        : scenario::IntersectionType::kDefault;
+    x.polygon = shifted(
+        *std::max_element(g.parts.begin(), g.parts.end(),
+                          [](const Polygon& a, const Polygon& b) { return a.area() < b.area(); }),
+        origin);
+    md.intersections.push_back(std::move(x));
+  }
+  for (const GArea& g : raw.crosswalks) {
+    for (const Polygon& p : g.parts) {
+      if (!polygon_near(p, path, radius)) continue;
+      md.crosswalks.push_back(
+          {ids.id(kCrosswalks, g.fid), std::to_string(g.fid), shifted(p, origin)});
+    }
+  }
+  // Drivable area: road segments, intersections, generic drivable areas and car parks (every
+  // part of a multi-polygon; the parts share the element's id).
+  auto drivable = [&](const std::vector<GArea>& areas, MapLayer layer, const char* kind) {
+    for (const GArea& g : areas) {
+      for (const Polygon& p : g.parts) {
+        if (!polygon_near(p, path, radius)) continue;
+        md.drivable_areas.push_back(
+            {ids.id(layer, g.fid), std::to_string(g.fid), kind, shifted(p, origin)});
+      }
+    }
+  };
+  drivable(raw.road_segments, kRoadSegments, "road_segment");
+  drivable(raw.intersections, kIntersections, "intersection");
+  drivable(raw.generic_areas, kGenericAreas, "generic_drivable_area");
+  drivable(raw.carparks, kCarparks, "carpark");
+  for (const auto& [fid, pts] : raw.boundaries) {
+    if (pts.size() < 2 || !line_near(pts, path, radius)) continue;
+    md.road_lines.push_back({ids.id(kBoundaries, fid), std::to_string(fid),
+                             scenario::RoadLineType::kUnknown, Polyline(shifted(pts, origin))});
+  }
+  std::sort(md.road_lines.begin(), md.road_lines.end(),
+            [](const scenario::RoadLine& a, const scenario::RoadLine& b) { return a.id < b.id; });
+  return md;
+}
+
 }  // namespace
 
 // ============================================================================================
@@ -1452,9 +1730,9 @@ std::vector<Scenario> NuplanImporter::import_file_impl(const std::filesystem::pa
 
   const std::int64_t duration_us = std::llround(options_.nuplan_scenario_duration_s * 1e6);
   const std::int64_t offset_us = std::llround(kExtractionOffsetS * 1e6);
-  const std::size_t history_steps =
+  const auto history_steps =
       static_cast<std::size_t>(std::floor(options_.nuplan_history_s / kStepS + 1e-6));
-  const std::size_t future_steps =
+  const auto future_steps =
       static_cast<std::size_t>(std::floor(options_.nuplan_future_s / kStepS + 1e-6));
   std::vector<Plan> plans;
   for (const auto& [row, types] : tagged) {
@@ -1638,26 +1916,8 @@ std::vector<Scenario> NuplanImporter::import_file_impl(const std::filesystem::pa
   const RawMap raw = gpkg.read(region, report, file);
   const std::string map_name = !log.map_version.empty() ? log.map_version : log.location;
 
-  // Indexes over the raw map.
-  std::unordered_map<Fid, std::vector<const GConnector*>> conn_by_exit, conn_by_entry,
-      conn_by_group;
-  std::unordered_map<Fid, std::vector<const GLane*>> lanes_by_group;
-  std::unordered_map<Fid, std::vector<const GBlock*>> rbc_by_from, rbc_by_to;
-  std::unordered_map<Fid, std::vector<Fid>> conns_by_stop;
-  for (const GConnector& c : raw.connectors) {
-    if (c.exit_lane) conn_by_exit[*c.exit_lane].push_back(&c);
-    if (c.entry_lane) conn_by_entry[*c.entry_lane].push_back(&c);
-    if (c.group) conn_by_group[*c.group].push_back(&c);
-    for (Fid s : c.stop_lines) conns_by_stop[s].push_back(c.fid);
-  }
-  for (const GLane& l : raw.lanes) {
-    if (l.group) lanes_by_group[*l.group].push_back(&l);
-  }
-  for (const GBlock& b : raw.roadblock_connectors) {
-    if (b.from) rbc_by_from[*b.from].push_back(&b);
-    if (b.to) rbc_by_to[*b.to].push_back(&b);
-  }
-  std::unordered_set<Fid> signalised;  // connectors with a traffic_light_status row in this log
+  RawMapIndex index(raw);
+  auto& signalised = index.signalised;
   for (const auto& [row, list] : lights) {
     for (const auto& [fid, state] : list) signalised.insert(fid);
   }
@@ -1796,245 +2056,9 @@ std::vector<Scenario> NuplanImporter::import_file_impl(const std::filesystem::pa
       path.bounds.max = {std::max(path.bounds.max.x, p.x), std::max(path.bounds.max.y, p.y)};
     }
 
-    scenario::MapData md;
+    scenario::MapData md = crop_map(raw, index, path, radius, origin, options_.default_lane_width_m,
+                                    report, file, sc.id);
     md.name = map_name;
-    std::unordered_set<Fid> kept_lanes, kept_conns, kept_blocks, kept_rbcs, kept_stops, kept_inters;
-    std::size_t lanes_without_baseline = 0;
-    for (const GLane& l : raw.lanes) {
-      const auto bl = raw.lane_baselines.find(l.fid);
-      if (bl == raw.lane_baselines.end()) {
-        if (polygon_near(l.polygon, path, radius)) ++lanes_without_baseline;
-        continue;
-      }
-      if (l.polygon.empty() ? line_near(bl->second.points, path, radius)
-                            : polygon_near(l.polygon, path, radius)) {
-        kept_lanes.insert(l.fid);
-      }
-    }
-    if (lanes_without_baseline > 0) {
-      report.skip(file, sc.id,
-                  fmt::format("{} lanes have no baseline path (their centerline); left out",
-                              lanes_without_baseline));
-    }
-    for (const GConnector& c : raw.connectors) {
-      const auto bl = raw.connector_baselines.find(c.fid);
-      const auto& pts = bl != raw.connector_baselines.end() ? bl->second.points : c.line;
-      if (pts.size() >= 2 && line_near(pts, path, radius)) kept_conns.insert(c.fid);
-    }
-    for (const GBlock& b : raw.roadblocks) {
-      if (polygon_near(b.polygon, path, radius)) kept_blocks.insert(b.fid);
-    }
-    for (const GBlock& b : raw.roadblock_connectors) {
-      if (polygon_near(b.polygon, path, radius)) kept_rbcs.insert(b.fid);
-    }
-    for (const GStop& s : raw.stop_lines) {
-      if (polygon_near(s.polygon, path, radius)) kept_stops.insert(s.fid);
-    }
-    for (const GArea& a : raw.intersections) {
-      if (std::any_of(a.parts.begin(), a.parts.end(),
-                      [&](const Polygon& p) { return polygon_near(p, path, radius); })) {
-        kept_inters.insert(a.fid);
-      }
-    }
-
-    auto add_boundaries = [&](scenario::Lane& lane, std::optional<Fid> left,
-                              std::optional<Fid> right, const std::vector<Vec2>& center_global) {
-      for (auto [fid, target] :
-           {std::pair{left, &lane.left_boundary}, std::pair{right, &lane.right_boundary}}) {
-        if (!fid) continue;
-        auto it = raw.boundaries.find(*fid);
-        if (it == raw.boundaries.end() || it->second.size() < 2) continue;
-        *target = Polyline(shifted(oriented(it->second, center_global), origin));
-      }
-    };
-
-    for (const GLane& g : raw.lanes) {
-      if (kept_lanes.count(g.fid) == 0) continue;
-      const auto& center = raw.lane_baselines.at(g.fid).points;
-      scenario::Lane l;
-      l.id = ids.id(kLanes, g.fid);
-      l.source_id = std::to_string(g.fid);
-      l.type = scenario::LaneType::kSurfaceStreet;
-      l.centerline = Polyline(shifted(center, origin));
-      add_boundaries(l, g.left, g.right, center);
-      l.polygon = shifted(g.polygon, origin);
-      if (l.polygon.empty() && l.left_boundary.size() >= 2 && l.right_boundary.size() >= 2) {
-        l.polygon =
-            geometry::polygon_from_boundaries(l.left_boundary.points(), l.right_boundary.points())
-                .normalized();
-      }
-      l.width_m = lane_width(l, options_.default_lane_width_m);
-      if (g.speed && *g.speed > 0.0) l.speed_limit_mps = *g.speed;
-      if (g.group) l.roadblock_id = ids.id(kRoadblocks, *g.group);
-      // Topology is explicit: a lane's outgoing connectors leave it (exit_lane_fid), its
-      // incoming ones enter it (entry_lane_fid); devkit lane.py.
-      if (auto it = conn_by_entry.find(g.fid); it != conn_by_entry.end()) {
-        for (const GConnector* c : it->second) l.incoming.push_back(ids.id(kConnectors, c->fid));
-      }
-      if (auto it = conn_by_exit.find(g.fid); it != conn_by_exit.end()) {
-        for (const GConnector* c : it->second) l.outgoing.push_back(ids.id(kConnectors, c->fid));
-      }
-      if (g.group && g.index) {
-        for (const GLane* o : lanes_by_group[*g.group]) {
-          if (!o->index || kept_lanes.count(o->fid) == 0) continue;
-          if (*o->index == *g.index - 1) l.left_neighbor = ids.id(kLanes, o->fid);
-          if (*o->index == *g.index + 1) l.right_neighbor = ids.id(kLanes, o->fid);
-        }
-      }
-      md.lanes.push_back(std::move(l));
-    }
-
-    std::size_t inferred_polygons = 0;
-    for (const GConnector& g : raw.connectors) {
-      if (kept_conns.count(g.fid) == 0) continue;
-      const auto bl = raw.connector_baselines.find(g.fid);
-      const bool own_line = bl == raw.connector_baselines.end();
-      const auto& center = own_line ? g.line : bl->second.points;
-      if (own_line) {
-        report.infer(file, sc.id,
-                     fmt::format("lane connector {}: no baseline path; its own LINESTRING is the "
-                                 "centerline",
-                                 g.fid));
-      }
-      scenario::Lane l;
-      l.id = ids.id(kConnectors, g.fid);
-      l.source_id = std::to_string(g.fid);
-      l.is_connector = true;
-      l.type = scenario::LaneType::kSurfaceStreet;
-      l.centerline = Polyline(shifted(center, origin));
-      const auto poly = raw.connector_polygons.find(g.fid);
-      if (poly != raw.connector_polygons.end()) {
-        add_boundaries(l, poly->second.left, poly->second.right, center);
-        l.polygon = shifted(poly->second.polygon, origin);
-      }
-      if (l.polygon.empty()) {
-        ++inferred_polygons;
-        l.polygon =
-            l.left_boundary.size() >= 2 && l.right_boundary.size() >= 2
-                ? geometry::polygon_from_boundaries(l.left_boundary.points(),
-                                                    l.right_boundary.points())
-                      .normalized()
-                : offset_polygon(l.centerline.points(), 0.5 * options_.default_lane_width_m);
-      }
-      l.width_m = lane_width(l, options_.default_lane_width_m);
-      if (g.speed && *g.speed > 0.0) l.speed_limit_mps = *g.speed;
-      if (g.group) l.roadblock_id = ids.id(kRoadblockConnectors, *g.group);
-      // exit_lane_fid is the lane the connector leaves (its incoming edge), entry_lane_fid the
-      // lane it enters (its outgoing edge).
-      if (g.exit_lane) l.incoming.push_back(ids.id(kLanes, *g.exit_lane));
-      if (g.entry_lane) l.outgoing.push_back(ids.id(kLanes, *g.entry_lane));
-      if (!g.stop_lines.empty() || signalised.count(g.fid) != 0)
-        l.traffic_light_link = std::to_string(g.fid);
-      for (Fid s : g.stop_lines) {
-        if (kept_stops.count(s) != 0) l.stop_line_ids.push_back(ids.id(kStopLines, s));
-      }
-      md.lane_connectors.push_back(std::move(l));
-    }
-    if (inferred_polygons > 0) {
-      report.infer(file, sc.id,
-                   fmt::format("{} lane connectors have no scaled-width polygon; built from their "
-                               "boundaries or centerline",
-                               inferred_polygons));
-    }
-
-    for (const GBlock& g : raw.roadblocks) {
-      if (kept_blocks.count(g.fid) == 0) continue;
-      scenario::Roadblock b;
-      b.id = ids.id(kRoadblocks, g.fid);
-      b.source_id = std::to_string(g.fid);
-      b.polygon = shifted(g.polygon, origin);
-      std::vector<const GLane*> members = lanes_by_group[g.fid];
-      std::sort(members.begin(), members.end(), [](const GLane* a, const GLane* c) {
-        return std::make_pair(a->index.value_or(0), a->fid) <
-               std::make_pair(c->index.value_or(0), c->fid);
-      });
-      for (const GLane* l : members) b.lane_ids.push_back(ids.id(kLanes, l->fid));
-      for (const GBlock* c : rbc_by_to[g.fid])
-        b.incoming.push_back(ids.id(kRoadblockConnectors, c->fid));
-      for (const GBlock* c : rbc_by_from[g.fid])
-        b.outgoing.push_back(ids.id(kRoadblockConnectors, c->fid));
-      md.roadblocks.push_back(std::move(b));
-    }
-    for (const GBlock& g : raw.roadblock_connectors) {
-      if (kept_rbcs.count(g.fid) == 0) continue;
-      scenario::Roadblock b;
-      b.id = ids.id(kRoadblockConnectors, g.fid);
-      b.source_id = std::to_string(g.fid);
-      b.is_connector = true;
-      b.polygon = shifted(g.polygon, origin);
-      std::vector<const GConnector*> members = conn_by_group[g.fid];
-      std::sort(members.begin(), members.end(),
-                [](const GConnector* a, const GConnector* c) { return a->fid < c->fid; });
-      for (const GConnector* c : members) b.lane_ids.push_back(ids.id(kConnectors, c->fid));
-      if (g.from) b.incoming.push_back(ids.id(kRoadblocks, *g.from));
-      if (g.to) b.outgoing.push_back(ids.id(kRoadblocks, *g.to));
-      if (g.intersection && kept_inters.count(*g.intersection) != 0) {
-        b.intersection_id = ids.id(kIntersections, *g.intersection);
-      }
-      md.roadblock_connectors.push_back(std::move(b));
-    }
-    for (const GStop& g : raw.stop_lines) {
-      if (kept_stops.count(g.fid) == 0) continue;
-      scenario::StopLine s;
-      s.id = ids.id(kStopLines, g.fid);
-      s.source_id = std::to_string(g.fid);
-      s.type = g.type;
-      s.polygon = shifted(g.polygon, origin);
-      std::set<ElementId> lanes;
-      for (Fid f : g.lanes) {
-        if (kept_lanes.count(f) != 0) lanes.insert(ids.id(kLanes, f));
-      }
-      for (Fid c : g.connectors) {
-        if (kept_conns.count(c) != 0) lanes.insert(ids.id(kConnectors, c));
-      }
-      for (Fid c : conns_by_stop[g.fid]) {
-        if (kept_conns.count(c) != 0) lanes.insert(ids.id(kConnectors, c));
-      }
-      s.lane_ids.assign(lanes.begin(), lanes.end());
-      md.stop_lines.push_back(std::move(s));
-    }
-    for (const GArea& g : raw.intersections) {
-      if (kept_inters.count(g.fid) == 0) continue;
-      scenario::Intersection x;
-      x.id = ids.id(kIntersections, g.fid);
-      x.source_id = std::to_string(g.fid);
-      x.type = g.type >= 0 && g.type <= 5 ? static_cast<scenario::IntersectionType>(g.type)
-                                          : scenario::IntersectionType::kDefault;
-      x.polygon = shifted(
-          *std::max_element(g.parts.begin(), g.parts.end(),
-                            [](const Polygon& a, const Polygon& b) { return a.area() < b.area(); }),
-          origin);
-      md.intersections.push_back(std::move(x));
-    }
-    for (const GArea& g : raw.crosswalks) {
-      for (const Polygon& p : g.parts) {
-        if (!polygon_near(p, path, radius)) continue;
-        md.crosswalks.push_back(
-            {ids.id(kCrosswalks, g.fid), std::to_string(g.fid), shifted(p, origin)});
-      }
-    }
-    // Drivable area: road segments, intersections, generic drivable areas and car parks (every
-    // part of a multi-polygon; the parts share the element's id).
-    auto drivable = [&](const std::vector<GArea>& areas, MapLayer layer, const char* kind) {
-      for (const GArea& g : areas) {
-        for (const Polygon& p : g.parts) {
-          if (!polygon_near(p, path, radius)) continue;
-          md.drivable_areas.push_back(
-              {ids.id(layer, g.fid), std::to_string(g.fid), kind, shifted(p, origin)});
-        }
-      }
-    };
-    drivable(raw.road_segments, kRoadSegments, "road_segment");
-    drivable(raw.intersections, kIntersections, "intersection");
-    drivable(raw.generic_areas, kGenericAreas, "generic_drivable_area");
-    drivable(raw.carparks, kCarparks, "carpark");
-    for (const auto& [fid, pts] : raw.boundaries) {
-      if (pts.size() < 2 || !line_near(pts, path, radius)) continue;
-      md.road_lines.push_back({ids.id(kBoundaries, fid), std::to_string(fid),
-                               scenario::RoadLineType::kUnknown, Polyline(shifted(pts, origin))});
-    }
-    std::sort(md.road_lines.begin(), md.road_lines.end(),
-              [](const scenario::RoadLine& a, const scenario::RoadLine& b) { return a.id < b.id; });
     sc.notes.push_back(
         fmt::format("map: cropped to {:.0f} m around the ego path: {} lanes, {} connectors, "
                     "{} roadblocks, {} roadblock connectors, {} stop lines, {} crosswalks, "
@@ -2076,7 +2100,7 @@ std::vector<Scenario> NuplanImporter::import_file_impl(const std::filesystem::pa
     // ---- route and goal, from the scene of the first planning step ----
     const auto scene_it = scenes.find(start.scene);
     if (scene_it == scenes.end()) {
-      sc.notes.push_back(
+      sc.notes.emplace_back(
           "route: the start lidar_pc has no scene; no route roadblocks or mission goal");
       report.skip(file, sc.id,
                   "lidar_pc " + hex(start.token) + " has no scene row: no route, no mission goal");
@@ -2137,10 +2161,10 @@ std::vector<Scenario> NuplanImporter::import_file_impl(const std::filesystem::pa
             fmt::format("route: {} of {} roadblocks lie outside the {:.0f} m crop and are left out",
                         outside, route_fids.size(), radius));
       }
-      if (route_fids.empty()) sc.notes.push_back("route: scene.roadblock_ids is empty");
+      if (route_fids.empty()) sc.notes.emplace_back("route: scene.roadblock_ids is empty");
 
       if (scene.goal_pose.empty()) {
-        sc.notes.push_back("goal: the scene has no goal_ego_pose_token");
+        sc.notes.emplace_back("goal: the scene has no goal_ego_pose_token");
       } else {
         Query q(db, "SELECT x, y, qw, qx, qy, qz FROM ego_pose WHERE token = ?", "ego_pose");
         q.bind_blob(1, scene.goal_pose);

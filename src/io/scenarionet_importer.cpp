@@ -66,7 +66,7 @@ const json& unwrap1(const json& v) { return v.is_array() && v.size() == 1 ? v[0]
 
 // An array of `steps` entries, or a DataError naming it and the scene length.
 JsonRef steps_array(const JsonRef& parent, const char* key, std::size_t steps) {
-  const JsonRef arr = parent[key];
+  JsonRef arr = parent[key];
   if (!arr.is_array()) arr.fail(std::string("expected an array, got ") + arr.raw().type_name());
   if (arr.size() != steps) {
     arr.fail(fmt::format("has {} entries, but the scene's length is {}", arr.size(), steps));
@@ -152,7 +152,7 @@ scenario::TrafficLightState signal_state(const json& v, const std::string& file,
     throw DataError(file, where(),
                     std::string("expected a LANE_STATE_* string or null, got ") + v.type_name());
   }
-  const std::string& s = v.get_ref<const std::string&>();
+  const auto& s = v.get_ref<const std::string&>();
   if (s == "LANE_STATE_STOP" || s == "LANE_STATE_ARROW_STOP" || s == "LANE_STATE_FLASHING_STOP") {
     return S::kRed;
   }
@@ -315,7 +315,7 @@ std::vector<Scenario> ScenarioNetImporter::import_file_impl(const std::filesyste
   const JsonRef length = root["length"];
   const std::int64_t length_v = length.integer();
   if (length_v <= 0) length.fail("the scene has no steps");
-  const std::size_t steps = static_cast<std::size_t>(length_v);
+  const auto steps = static_cast<std::size_t>(length_v);
   const JsonRef ts = steps_array(meta, "ts", steps);
   std::vector<double> times(steps);
   sc.timestamps_us.resize(steps);
@@ -342,7 +342,7 @@ std::vector<Scenario> ScenarioNetImporter::import_file_impl(const std::filesyste
                     sc.dt_s, *lo, *hi));
   } else {
     sc.dt_s = 0.1;
-    sc.notes.push_back("time: a single step and no metadata.sample_rate; dt assumed 0.1 s");
+    sc.notes.emplace_back("time: a single step and no metadata.sample_rate; dt assumed 0.1 s");
   }
   if (auto cur = meta.find("current_time_index"); cur && !cur->is_null()) {
     const std::int64_t c = cur->integer();
@@ -352,7 +352,7 @@ std::vector<Scenario> ScenarioNetImporter::import_file_impl(const std::filesyste
     sc.current_step = static_cast<int>(c);
   } else {
     sc.current_step = 0;
-    sc.notes.push_back("current step: 0 (metadata has no current_time_index)");
+    sc.notes.emplace_back("current step: 0 (metadata has no current_time_index)");
   }
 
   // ---- ego and local frame ----
@@ -366,7 +366,7 @@ std::vector<Scenario> ScenarioNetImporter::import_file_impl(const std::filesyste
   {
     // The ego's position at the current step (else the nearest valid step), rounded to metres.
     const RawTrack probe = read_track(sdc_id, ego_json, steps, Vec2{});
-    const std::size_t ref = static_cast<std::size_t>(sc.current_step);
+    const auto ref = static_cast<std::size_t>(sc.current_step);
     bool found = false;
     for (std::size_t k = 0; k < steps && !found; ++k) {
       for (std::size_t t : {ref + k, ref >= k ? ref - k : steps}) {
@@ -477,7 +477,7 @@ std::vector<Scenario> ScenarioNetImporter::import_file_impl(const std::filesyste
         s.vx += omega[t] * back * left.x;
         s.vy += omega[t] * back * left.y;
       }
-      sc.notes.push_back(
+      sc.notes.emplace_back(
           "ego: nuScenes ego poses are at the rear axle (the ego body frame's origin); used as the "
           "rear axle");
     }
@@ -604,7 +604,7 @@ std::vector<Scenario> ScenarioNetImporter::import_file_impl(const std::filesyste
         "connectors (ScenarioNet's nuScenes converter writes the outline for the 'lane' layer "
         "and none for 'lane_connector'); topology inferred from lane endpoints",
         polygon_lanes, plain_lanes));
-    sc.notes.push_back(
+    sc.notes.emplace_back(
         "map: speed_limit_kmh 100 on nuScenes connectors is a converter placeholder; no speed "
         "limits");
     if (edge_outlines > 0) {

@@ -13,7 +13,7 @@ void attach_inferred_map(scenario::Scenario& sc, const RawMap& raw, std::vector<
                          const std::string& file) {
   InferredMap inferred = infer_map(raw, options);
   for (const auto& [lane, why] : inferred.dropped_lanes) {
-    report.skip(file, sc.id, "lane " + lane + ": " + why);
+    report.skip(file, sc.id, fmt::format("lane {}: {}", lane, why));
   }
   sc.map = scenario::Map(std::move(inferred.data));
   for (RawSignal& s : signals) {
@@ -36,7 +36,7 @@ void attach_inferred_map(scenario::Scenario& sc, const RawMap& raw, std::vector<
   for (std::size_t t = sc.ego.states.size(); t-- > 0;) {
     if (sc.ego.states[t].valid) {
       sc.mission_goal = sc.ego.states[t].rear_axle();
-      sc.notes.push_back("mission goal: the ego's last valid rear-axle pose");
+      sc.notes.emplace_back("mission goal: the ego's last valid rear-axle pose");
       break;
     }
   }

@@ -133,7 +133,8 @@ std::vector<Scenario> WomdImporter::import_file_impl(const std::filesystem::path
     if (sc.id.empty()) sid->fail("empty scenario id");
   } else {
     sc.id = scenario::sha256_hex(doc.bytes()).substr(0, 16);
-    sc.notes.push_back("id: the file has no scenario_id; id = first 16 hex digits of its SHA-256");
+    sc.notes.emplace_back(
+        "id: the file has no scenario_id; id = first 16 hex digits of its SHA-256");
   }
   sc.notes.push_back(std::string("format: ") + to_string(variant));
 
@@ -224,7 +225,7 @@ std::vector<Scenario> WomdImporter::import_file_impl(const std::filesystem::path
   Vec2 origin;
   {
     const json& ego = objects[ego_index].raw();
-    std::size_t ref = static_cast<std::size_t>(sc.current_step);
+    auto ref = static_cast<std::size_t>(sc.current_step);
     bool found = false;
     for (std::size_t k = 0; k < steps && !found; ++k) {
       // Nearest valid step to the current one.

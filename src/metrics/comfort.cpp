@@ -45,7 +45,7 @@ std::vector<double> approximate_derivatives(const std::vector<double>& y,
   return savgol_filter(y, window, polyorder, deriv, delta);
 }
 
-std::vector<double> filtered_acceleration(std::vector<double> a) {
+std::vector<double> filtered_acceleration(const std::vector<double>& a) {
   const int window = std::min(kAccelWindow, static_cast<int>(a.size()));
   std::vector<double> out = savgol_filter(a, window, kAccelOrder);
   round_all(out);

@@ -290,11 +290,10 @@ namespace {
 bool block_contains(const RouteQuery& query, const RouteBlock& b, const Vec2& p) {
   if (b.block != nullptr) {
     if (!b.block->polygon.empty()) return query.contains(*b.block, p);
-    for (ElementId id : b.block->lane_ids) {
+    return std::any_of(b.block->lane_ids.begin(), b.block->lane_ids.end(), [&](ElementId id) {
       const Lane* lane = query.map().lane(id);
-      if (lane != nullptr && query.contains(*lane, p)) return true;
-    }
-    return false;
+      return lane != nullptr && query.contains(*lane, p);
+    });
   }
   return query.contains(*b.lane, p);
 }

@@ -4,13 +4,14 @@
 #include <torch/torch.h>
 
 #include <cmath>
+#include <utility>
 
 namespace dplan::model {
 
 at::Generator make_generator(std::uint64_t seed) { return at::detail::createCPUGenerator(seed); }
 
-DiffusionPlannerImpl::DiffusionPlannerImpl(const ModelConfig& config, std::uint64_t init_seed)
-    : config_(config) {
+DiffusionPlannerImpl::DiffusionPlannerImpl(ModelConfig config, std::uint64_t init_seed)
+    : config_(std::move(config)) {
   config_.validate();
   encoder_wrapper_ = register_module("encoder", Container());
   encoder_ = encoder_wrapper_->register_module("encoder", Encoder(config_));
@@ -23,7 +24,7 @@ DiffusionPlannerImpl::DiffusionPlannerImpl(const ModelConfig& config, std::uint6
 namespace {
 
 void xavier_uniform(torch::Tensor& w, at::Generator& gen) {
-  const double fan_out = static_cast<double>(w.size(0)), fan_in = static_cast<double>(w.size(1));
+  const auto fan_out = static_cast<double>(w.size(0)), fan_in = static_cast<double>(w.size(1));
   const double bound = std::sqrt(6.0 / (fan_in + fan_out));
   w.uniform_(-bound, bound, gen);
 }
@@ -73,7 +74,7 @@ EncoderOutput DiffusionPlannerImpl::encode(const ModelInputs& normalized) {
 
 torch::Tensor DiffusionPlannerImpl::current_states(const ModelInputs& in) const {
   const auto n = config_.predicted_neighbor_num;
-  auto ego = in.ego_current_state.slice(-1, 0, 4).unsqueeze(1);  // [B, 1, 4]
+  auto ego = in.ego_current_state.slice(-1, 0, 4).unsqueeze(1);                    // [B, 1, 4]
   auto nb = in.neighbor_agents_past.slice(1, 0, n).select(2, -1).slice(-1, 0, 4);  // [B, 10, 4]
   return torch::cat({ego, nb}, 1);
 }
@@ -85,13 +86,13 @@ torch::Tensor DiffusionPlannerImpl::neighbor_current_mask(const ModelInputs& in)
 }
 
 torch::Tensor DiffusionPlannerImpl::denoise(const EncoderOutput& encoded,
-                                            const ModelInputs& normalized,
-                                            const torch::Tensor& x_t, const torch::Tensor& t) {
+                                            const ModelInputs& normalized, const torch::Tensor& x_t,
+                                            const torch::Tensor& t) {
   const auto p = config_.predicted_agents();
-  TORCH_CHECK(x_t.dim() == 4 && x_t.size(1) == p && x_t.size(2) == config_.state_len() &&
-                  x_t.size(3) == 4,
-              "DiffusionPlanner: x_t must be [B, ", p, ", ", config_.state_len(), ", 4], got ",
-              x_t.sizes());
+  TORCH_CHECK(
+      x_t.dim() == 4 && x_t.size(1) == p && x_t.size(2) == config_.state_len() && x_t.size(3) == 4,
+      "DiffusionPlanner: x_t must be [B, ", p, ", ", config_.state_len(), ", 4], got ",
+      x_t.sizes());
   const auto b = x_t.size(0);
   auto t_b = t.dim() == 0 ? t.reshape({1}).expand({b}) : t;
   auto out = dit_->forward(x_t.reshape({b, p, config_.output_dim()}), t_b, encoded.encoding,
@@ -99,8 +100,8 @@ torch::Tensor DiffusionPlannerImpl::denoise(const EncoderOutput& encoded,
   return out.view({b, p, config_.state_len(), 4});
 }
 
-torch::Tensor DiffusionPlannerImpl::forward(const ModelInputs& normalized,
-                                            const torch::Tensor& x_t, const torch::Tensor& t) {
+torch::Tensor DiffusionPlannerImpl::forward(const ModelInputs& normalized, const torch::Tensor& x_t,
+                                            const torch::Tensor& t) {
   return denoise(encode(normalized), normalized, x_t, t);
 }
 

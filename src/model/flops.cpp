@@ -19,10 +19,10 @@ double mm(double m, double n, double k) { return 2.0 * m * n * k; }
 // A Mixer stack on N items of V input tokens with Cin input channels (token-major layout),
 // pooled by forward_mean.
 double mixer_stack(double n, double v, double cin, double c, double t, std::int64_t depth) {
-  double f = mm(v * n, c, cin) + mm(v * n, c, c);      // channel_pre_project
-  f += mm(t, n * c, v) + mm(t, n * c, t);              // token_pre_project
+  double f = mm(v * n, c, cin) + mm(v * n, c, c);  // channel_pre_project
+  f += mm(t, n * c, v) + mm(t, n * c, t);          // token_pre_project
   for (std::int64_t i = 0; i < depth; ++i) {
-    f += 2 * mm(t, n * c, t);                            // tokens_mlp
+    f += 2 * mm(t, n * c, t);  // tokens_mlp
     const bool last = i + 1 == depth;
     f += mm(t * n, c, c) + (last ? mm(n, c, c) : mm(t * n, c, c));  // channels_mlp
   }
@@ -37,8 +37,10 @@ SceneCounts count_scene(const ModelInputs& in, const ModelConfig& cfg) {
   s.agents = nb.ne(0).any(-1).any(-1).sum().item<std::int64_t>();
   s.statics = in.static_objects[0].ne(0).any(-1).sum().item<std::int64_t>();
   s.lanes = in.lanes[0].slice(-1, 0, 8).ne(0).any(-1).any(-1).sum().item<std::int64_t>();
-  auto cur = in.neighbor_agents_past[0].slice(0, 0, cfg.predicted_neighbor_num).select(1, -1).slice(
-      -1, 0, 4);
+  auto cur = in.neighbor_agents_past[0]
+                 .slice(0, 0, cfg.predicted_neighbor_num)
+                 .select(1, -1)
+                 .slice(-1, 0, 4);
   s.neighbors = cur.ne(0).any(-1).sum().item<std::int64_t>();
   s.route = in.route_lanes[0].slice(-1, 0, 4).ne(0).any().item<bool>();
   return s;
@@ -46,21 +48,21 @@ SceneCounts count_scene(const ModelInputs& in, const ModelConfig& cfg) {
 
 PlanFlops plan_flops(const ModelConfig& c, const SceneCounts& s, std::int64_t samples,
                      std::int64_t evaluations, bool skip_missing) {
-  const double d = static_cast<double>(c.hidden_dim);
-  const double ch = static_cast<double>(c.mixer_channels_dim);
-  const double tk = static_cast<double>(c.mixer_tokens_dim);
-  const double h = static_cast<double>(c.mlp_hidden_dim());
+  const auto d = static_cast<double>(c.hidden_dim);
+  const auto ch = static_cast<double>(c.mixer_channels_dim);
+  const auto tk = static_cast<double>(c.mixer_tokens_dim);
+  const auto h = static_cast<double>(c.mlp_hidden_dim());
   PlanFlops f;
   f.evaluations = evaluations;
   // Encoders.
-  const double na = static_cast<double>(s.agents), nl = static_cast<double>(s.lanes);
-  const double ns = static_cast<double>(s.statics);
+  const auto na = static_cast<double>(s.agents), nl = static_cast<double>(s.lanes);
+  const auto ns = static_cast<double>(s.statics);
   f.encoder += mixer_stack(na, static_cast<double>(c.time_len), 9, ch, tk, c.encoder_depth);
   f.encoder += mm(na, ch, 3) + mm(na, d, ch) + mm(na, d, d);
   f.encoder += mixer_stack(nl, static_cast<double>(c.lane_len), 8, ch, tk, c.encoder_depth);
   f.encoder += mm(nl, ch, 1) + mm(nl, ch, 4) + mm(nl, d, ch) + mm(nl, d, d);
   f.encoder += mm(ns, d, static_cast<double>(c.static_objects_state_dim)) + mm(ns, d, d);
-  const double tokens = static_cast<double>(c.token_num());
+  const auto tokens = static_cast<double>(c.token_num());
   f.encoder += mm(tokens, d, 7);
   // Fusion: valid tokens + one representative of the padded ones.
   const double valid = na + ns + nl;
@@ -71,26 +73,26 @@ PlanFlops plan_flops(const ModelConfig& c, const SceneCounts& s, std::int64_t sa
     f.encoder += mm(n, d, d) + mm(n, h, d) + mm(n, d, h);
   }
   // Decoder setup.
-  const double rc = static_cast<double>(c.route_channels_dim);
-  const double rt = static_cast<double>(c.route_tokens_dim);
-  const double pts = static_cast<double>(c.route_num * c.route_len);
+  const auto rc = static_cast<double>(c.route_channels_dim);
+  const auto rt = static_cast<double>(c.route_tokens_dim);
+  const auto pts = static_cast<double>(c.route_num * c.route_len);
   if (s.route) {
     f.setup += mm(pts, rc, 4) + mm(pts, rc, rc) + mm(rt, rc, pts) + mm(rt, rc, rt);
     f.setup += 2 * mm(rt, rc, rt) + mm(rt, rc, rc) + mm(1, rc, rc);
     f.setup += mm(1, d, rc) + mm(1, d, d);
   }
-  const double depth = static_cast<double>(c.decoder_depth);
+  const auto depth = static_cast<double>(c.decoder_depth);
   f.setup += depth * mm(tokens, 2 * d, d);  // cross-attention keys and values
-  const double steps = static_cast<double>(evaluations);
+  const auto steps = static_cast<double>(evaluations);
   f.setup += mm(steps, d, static_cast<double>(c.frequency_embedding_size)) + mm(steps, d, d);
   f.setup += depth * mm(steps, 6 * d, d) + mm(steps, 2 * d, d);
   // One evaluation.
   const double p = skip_missing ? 1.0 + static_cast<double>(s.neighbors)
                                 : static_cast<double>(c.predicted_agents());
-  const double k = static_cast<double>(samples);
+  const auto k = static_cast<double>(samples);
   const double rows = k * p;
-  const double out = static_cast<double>(c.output_dim());
-  const double hp = static_cast<double>(c.preproj_hidden_dim);
+  const auto out = static_cast<double>(c.output_dim());
+  const auto hp = static_cast<double>(c.preproj_hidden_dim);
   f.per_eval += mm(rows, hp, out) + mm(rows, d, hp);
   for (std::int64_t i = 0; i < c.decoder_depth; ++i) {
     f.per_eval += mm(rows, 3 * d, d) + k * 2 * mm(p, p, d) + mm(rows, d, d);  // self-attention

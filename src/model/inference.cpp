@@ -52,7 +52,7 @@ PlanResult plan_with_noise(DiffusionPlanner& model, const StateNormalizer& state
   PlanResult out;
   auto encoded = model->encode(normalized);
   out.encoding = encoded.encoding;
-  auto current = model->current_states(normalized);       // [B, 11, 4]
+  auto current = model->current_states(normalized);         // [B, 11, 4]
   auto missing = model->neighbor_current_mask(normalized);  // [B, 10]
 
   // Agent rows to denoise.
@@ -79,18 +79,19 @@ PlanResult plan_with_noise(DiffusionPlanner& model, const StateNormalizer& state
   }
 
   auto cur = current.repeat_interleave(k, 0).index_select(1, rows);  // [BK, P', 4]
-  auto x_T = diffusion::initial_state(cur, noise.to(device).index_select(1, rows),
-                                      options.sampler.temperature);
+  auto x_initial = diffusion::initial_state(cur, noise.to(device).index_select(1, rows),
+                                            options.sampler.temperature);
   const auto out_dim = cfg.output_dim();
   auto denoiser = [&](const torch::Tensor& x, double t, std::int64_t i) {
     TORCH_CHECK(i < static_cast<std::int64_t>(times.size()) &&
                     std::abs(times[static_cast<std::size_t>(i)] - t) < 1e-12,
                 "plan(): unexpected evaluation ", i, " at t = ", t);
     Conditioning cond =
-        all_steps ? all_steps->row(i)
-                  : dit->condition(ctx, torch::full({1}, t, torch::TensorOptions()
-                                                                .dtype(torch::kFloat)
-                                                                .device(device)));
+        all_steps
+            ? all_steps->row(i)
+            : dit->condition(
+                  ctx,
+                  torch::full({1}, t, torch::TensorOptions().dtype(torch::kFloat).device(device)));
     auto denoise = [&, cond](const torch::Tensor& xt) {
       return dit->denoise(ctx, cond, xt.reshape({bk, pk, out_dim})).view(xt.sizes());
     };
@@ -111,7 +112,7 @@ PlanResult plan_with_noise(DiffusionPlanner& model, const StateNormalizer& state
                 " for x_t ", x.sizes());
     return guided;
   };
-  auto x0 = diffusion::dpm_solver_sample(denoiser, x_T, options.sampler,
+  auto x0 = diffusion::dpm_solver_sample(denoiser, x_initial, options.sampler,
                                          diffusion::impose_current_states(cur));
   if (pk == p) {
     out.x0 = x0;
@@ -129,9 +130,9 @@ PlanResult plan(DiffusionPlanner& model, const StateNormalizer& state,
                 const ModelInputs& normalized, const PlanOptions& options,
                 at::Generator& generator) {
   const auto& cfg = model->config();
-  auto noise = torch::randn({normalized.batch() * options.samples, cfg.predicted_agents(),
-                             cfg.future_len, 4},
-                            generator, torch::TensorOptions().dtype(torch::kFloat));
+  auto noise = torch::randn(
+      {normalized.batch() * options.samples, cfg.predicted_agents(), cfg.future_len, 4}, generator,
+      torch::TensorOptions().dtype(torch::kFloat));
   return plan_with_noise(model, state, normalized, options, noise);
 }
 

@@ -29,7 +29,7 @@ torch::Tensor Stochastic::drop_path(const torch::Tensor& x, double p, bool train
   return x * (keep / (1.0 - p));
 }
 
-void set_dropout_generator(torch::nn::Module& root, c10::optional<at::Generator> generator) {
+void set_dropout_generator(torch::nn::Module& root, const c10::optional<at::Generator>& generator) {
   if (auto* self = dynamic_cast<Stochastic*>(&root)) self->set_dropout_generator(generator);
   for (const auto& m : root.modules(/*include_self=*/false)) {
     if (auto* s = dynamic_cast<Stochastic*>(m.get())) s->set_dropout_generator(generator);
@@ -103,15 +103,18 @@ torch::Tensor MlpImpl::forward_tokens(const torch::Tensor& x) {
   return dropout(fc2->forward_rows(h), drop, is_training());
 }
 
-// ---- MixerBlock ----------------------------------------------------------------------------------
+// ---- MixerBlock
+// ----------------------------------------------------------------------------------
 
 torch::nn::LayerNorm make_layer_norm(std::int64_t dim) {
-  return torch::nn::LayerNorm(torch::nn::LayerNormOptions({dim}).eps(1e-5).elementwise_affine(true));
+  return torch::nn::LayerNorm(
+      torch::nn::LayerNormOptions({dim}).eps(1e-5).elementwise_affine(true));
 }
 
 MixerBlockImpl::MixerBlockImpl(std::int64_t tokens, std::int64_t channels, double drop) {
   norm1 = register_module("norm1", make_layer_norm(channels));
-  channels_mlp = register_module("channels_mlp", Mlp(channels, channels, channels, Gelu::kExact, drop));
+  channels_mlp =
+      register_module("channels_mlp", Mlp(channels, channels, channels, Gelu::kExact, drop));
   norm2 = register_module("norm2", make_layer_norm(channels));
   tokens_mlp = register_module("tokens_mlp", Mlp(tokens, tokens, tokens, Gelu::kExact, drop));
 }
@@ -191,8 +194,10 @@ torch::Tensor MultiheadAttentionImpl::attend_heads(const torch::Tensor& q, const
   if (!shared) {
     out = torch::matmul(attn, v).permute({0, 2, 1, 3}).reshape({batch * len, dim});
   } else {
-    out = torch::matmul(attn, v[0]).view({heads, batch, len, hd}).permute({1, 2, 0, 3}).reshape(
-        {batch * len, dim});
+    out = torch::matmul(attn, v[0])
+              .view({heads, batch, len, hd})
+              .permute({1, 2, 0, 3})
+              .reshape({batch * len, dim});
   }
   return out_proj->forward(out).view({batch, len, dim});
 }

@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -52,7 +53,8 @@ FeatureNorm parse_feature(const nlohmann::json& j, const std::string& origin,
   };
   FeatureNorm f{flat(j["mean"], "mean"), flat(j["std"], "std")};
   if (f.mean.size() != f.std.size())
-    throw DataError(origin, field, fmt::format("{} means but {} stds", f.mean.size(), f.std.size()));
+    throw DataError(origin, field,
+                    fmt::format("{} means but {} stds", f.mean.size(), f.std.size()));
   return f;
 }
 
@@ -107,7 +109,8 @@ ModelInputs ObservationNormalizer::inverse(const ModelInputs& normalized) const 
 // ---- state -------------------------------------------------------------------------------------
 
 torch::Tensor StateNormalizer::mean(std::int64_t agents, const torch::TensorOptions& o) const {
-  auto e = torch::tensor(std::vector<float>(ego.mean.begin(), ego.mean.end()), o.dtype(torch::kFloat));
+  auto e =
+      torch::tensor(std::vector<float>(ego.mean.begin(), ego.mean.end()), o.dtype(torch::kFloat));
   auto n = torch::tensor(std::vector<float>(neighbor.mean.begin(), neighbor.mean.end()),
                          o.dtype(torch::kFloat));
   return torch::cat({e.view({1, 1, 4}), n.view({1, 1, 4}).expand({agents - 1, 1, 4})}, 0)
@@ -115,7 +118,8 @@ torch::Tensor StateNormalizer::mean(std::int64_t agents, const torch::TensorOpti
 }
 
 torch::Tensor StateNormalizer::std(std::int64_t agents, const torch::TensorOptions& o) const {
-  auto e = torch::tensor(std::vector<float>(ego.std.begin(), ego.std.end()), o.dtype(torch::kFloat));
+  auto e =
+      torch::tensor(std::vector<float>(ego.std.begin(), ego.std.end()), o.dtype(torch::kFloat));
   auto n = torch::tensor(std::vector<float>(neighbor.std.begin(), neighbor.std.end()),
                          o.dtype(torch::kFloat));
   return torch::cat({e.view({1, 1, 4}), n.view({1, 1, 4}).expand({agents - 1, 1, 4})}, 0)
@@ -147,7 +151,8 @@ Normalization Normalization::official() {
   f["neighbor_agents_past"] = {{10, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0},
                                {20, 20, 1, 1, 20, 20, 20, 20, 1, 1, 1}};
   f["static_objects"] = {{10, 0, 0, 0, 0, 0, 0, 0, 0, 0}, {20, 20, 1, 1, 20, 20, 1, 1, 1, 1}};
-  f["lanes"] = {{10, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0}, {20, 20, 20, 20, 20, 20, 20, 20, 1, 1, 1, 1}};
+  f["lanes"] = {{10, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0},
+                {20, 20, 20, 20, 20, 20, 20, 20, 1, 1, 1, 1}};
   f["lanes_speed_limit"] = {{0}, {20}};
   f["route_lanes"] = {{10, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0},
                       {20, 20, 20, 20, 20, 20, 20, 20, 1, 1, 1, 1}};
@@ -227,7 +232,8 @@ void Normalization::validate(const std::string& origin) const {
     if (f.mean.size() != f.std.size())
       throw ConfigError(origin, field, "mean and std differ in length");
     if (width > 0 && f.mean.size() != width)
-      throw ConfigError(origin, field, fmt::format("{} columns, expected {}", f.mean.size(), width));
+      throw ConfigError(origin, field,
+                        fmt::format("{} columns, expected {}", f.mean.size(), width));
     if (f.mean.empty()) throw ConfigError(origin, field, "no columns");
     for (std::size_t i = 0; i < f.mean.size(); ++i) {
       if (!std::isfinite(f.mean[i]))
@@ -239,8 +245,9 @@ void Normalization::validate(const std::string& origin) const {
   check("ego", state.ego, 4);
   check("neighbor", state.neighbor, 4);
   static const std::map<std::string, std::size_t> widths = {
-      {"ego_current_state", 10}, {"neighbor_agents_past", 11}, {"static_objects", 10},
-      {"lanes", 12},             {"lanes_speed_limit", 1},     {"route_lanes", 12},
+      {"ego_current_state", 10},     {"neighbor_agents_past", 11},
+      {"static_objects", 10},        {"lanes", 12},
+      {"lanes_speed_limit", 1},      {"route_lanes", 12},
       {"route_lanes_speed_limit", 1}};
   for (const auto& [key, f] : observation.features) {
     auto w = widths.find(key);
@@ -254,11 +261,11 @@ bool operator==(const Normalization& a, const Normalization& b) {
   };
   if (!eq(a.state.ego, b.state.ego) || !eq(a.state.neighbor, b.state.neighbor)) return false;
   if (a.observation.features.size() != b.observation.features.size()) return false;
-  for (const auto& [k, f] : a.observation.features) {
-    auto it = b.observation.features.find(k);
-    if (it == b.observation.features.end() || !eq(f, it->second)) return false;
-  }
-  return true;
+  return std::all_of(a.observation.features.begin(), a.observation.features.end(),
+                     [&](const auto& kv) {
+                       auto it = b.observation.features.find(kv.first);
+                       return it != b.observation.features.end() && eq(kv.second, it->second);
+                     });
 }
 
 }  // namespace dplan::model

@@ -418,7 +418,7 @@ std::string zlib_decompress(std::string_view in, const std::string& origin) {
   if (n > kMaxPayloadBytes || n > kMaxDeflateRatio * (in.size() - 8) + 64)
     throw DataError(origin, "payload", "implausible uncompressed size");
   std::string out(n, '\0');
-  uLongf out_len = static_cast<uLongf>(n);
+  auto out_len = static_cast<uLongf>(n);
   const int rc =
       uncompress(reinterpret_cast<Bytef*>(out.data()), &out_len,
                  reinterpret_cast<const Bytef*>(in.data() + 8), static_cast<uLong>(in.size() - 8));

@@ -99,11 +99,11 @@ RouteInference infer_route(const Map& map, const EgoTrack& ego, const RouteInfer
     }
   }
   if (out.valid_steps == 0) {
-    out.notes.push_back("route: the ego has no valid state");
+    out.notes.emplace_back("route: the ego has no valid state");
     return out;
   }
   if (current == nullptr) {
-    out.notes.push_back("route: the ego is never on or near a lane; no route");
+    out.notes.emplace_back("route: the ego is never on or near a lane; no route");
     return out;
   }
 

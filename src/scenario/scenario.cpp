@@ -1,5 +1,6 @@
 #include "dplan/scenario/scenario.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 
@@ -39,10 +40,7 @@ TrafficLightState Scenario::traffic_light_state(ElementId lane_connector_id,
 namespace {
 
 bool finite_all(std::initializer_list<double> values) {
-  for (double v : values) {
-    if (!std::isfinite(v)) return false;
-  }
-  return true;
+  return std::all_of(values.begin(), values.end(), [](double v) { return std::isfinite(v); });
 }
 
 }  // namespace

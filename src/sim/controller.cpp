@@ -34,7 +34,7 @@ namespace {
 VectorXd pinv_solve(const MatrixXd& m, const VectorXd& b) {
   Eigen::LLT<MatrixXd> llt(m);
   if (llt.info() == Eigen::Success) {
-    const VectorXd x = llt.solve(b);
+    VectorXd x = llt.solve(b);
     if (x.allFinite() && (m * x - b).norm() <= 1e-9 * std::max(1.0, b.norm())) return x;
   }
   Eigen::JacobiSVD<MatrixXd> svd(m, Eigen::ComputeThinU | Eigen::ComputeThinV);
@@ -262,7 +262,7 @@ EgoDynamicState KinematicBicycleModel::propagate(const EgoDynamicState& s,
   return n;
 }
 
-TwoStageController::TwoStageController(scenario::VehicleParameters vehicle,
+TwoStageController::TwoStageController(const scenario::VehicleParameters& vehicle,
                                        LqrTrackerConfig tracker, BicycleModelConfig model)
     : tracker_(vehicle, tracker), model_(vehicle, model) {}
 

@@ -49,10 +49,8 @@ struct Agent {
 };
 
 bool intersects(const PreparedPolygon& corridor, const std::vector<PreparedPolygon>& parts) {
-  for (const auto& p : parts) {
-    if (corridor.intersects(p)) return true;
-  }
-  return false;
+  return std::any_of(parts.begin(), parts.end(),
+                     [&](const PreparedPolygon& p) { return corridor.intersects(p); });
 }
 
 double distance(const std::vector<PreparedPolygon>& a, const std::vector<PreparedPolygon>& b) {

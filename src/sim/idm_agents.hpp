@@ -9,6 +9,6 @@ namespace dplan::sim {
 
 std::unique_ptr<Observation> make_idm_agents_observation(const scenario::Scenario& scenario,
                                                          std::size_t start_step,
-                                                         const IdmAgentsConfig& config);
+                                                         const IdmAgentsConfig& cfg);
 
 }  // namespace dplan::sim

@@ -89,23 +89,24 @@ torch::Tensor quintic_reconnection(const torch::Tensor& cur, const torch::Tensor
   const auto pt = future.select(1, p);
   const auto pt1 = future.select(1, p - 1);
   const auto pt2 = future.select(1, p - 2);
-  const auto xT = pt.select(1, 0);
-  const auto yT = pt.select(1, 1);
-  const auto thT = pt.select(1, 2);
-  const auto xyT = pt.index({Slice(), Slice(0, 2)});
-  const auto xyT1 = pt1.index({Slice(), Slice(0, 2)});
-  const auto xyT2 = pt2.index({Slice(), Slice(0, 2)});
-  const auto vT = torch::norm(xyT - xyT1, 2, -1) / kTimeInterval;
-  const auto aT = torch::norm(xyT - 2 * xyT1 + xyT2, 2, -1) / (kTimeInterval * kTimeInterval);
-  const auto wT = wrap(thT - pt1.select(1, 2)) / kTimeInterval;
-  const auto sx =
-      torch::stack({x0, v0 * torch::cos(th0), a0 * torch::cos(th0) - v0 * torch::sin(th0) * w0, xT,
-                    vT * torch::cos(thT), aT * torch::cos(thT) - vT * torch::sin(thT) * wT},
-                   -1);
-  const auto sy =
-      torch::stack({y0, v0 * torch::sin(th0), a0 * torch::sin(th0) + v0 * torch::cos(th0) * w0, yT,
-                    vT * torch::sin(thT), aT * torch::sin(thT) + vT * torch::cos(thT) * wT},
-                   -1);
+  const auto x_end = pt.select(1, 0);
+  const auto y_end = pt.select(1, 1);
+  const auto th_end = pt.select(1, 2);
+  const auto xy_end = pt.index({Slice(), Slice(0, 2)});
+  const auto xy_end1 = pt1.index({Slice(), Slice(0, 2)});
+  const auto xy_end2 = pt2.index({Slice(), Slice(0, 2)});
+  const auto v_end = torch::norm(xy_end - xy_end1, 2, -1) / kTimeInterval;
+  const auto a_end =
+      torch::norm(xy_end - 2 * xy_end1 + xy_end2, 2, -1) / (kTimeInterval * kTimeInterval);
+  const auto w_end = wrap(th_end - pt1.select(1, 2)) / kTimeInterval;
+  const auto sx = torch::stack(
+      {x0, v0 * torch::cos(th0), a0 * torch::cos(th0) - v0 * torch::sin(th0) * w0, x_end,
+       v_end * torch::cos(th_end), a_end * torch::cos(th_end) - v_end * torch::sin(th_end) * w_end},
+      -1);
+  const auto sy = torch::stack(
+      {y0, v0 * torch::sin(th0), a0 * torch::sin(th0) + v0 * torch::cos(th0) * w0, y_end,
+       v_end * torch::sin(th_end), a_end * torch::sin(th_end) + v_end * torch::cos(th_end) * w_end},
+      -1);
   const auto cx = torch::matmul(coeff, sx.unsqueeze(-1));  // [B, 6, 1]
   const auto cy = torch::matmul(coeff, sy.unsqueeze(-1));
   const auto tx = torch::matmul(tm, cx).squeeze(-1);  // [B, 20]

@@ -35,12 +35,15 @@ double quantile(std::vector<double> v, double q) {
 // neighbour on from its current state; missing neighbours keep all-zero futures.
 TensorMap synthetic_batch(const model::ModelConfig& cfg, std::int64_t b, at::Generator& gen) {
   std::vector<model::ModelInputs> scenes;
-  for (std::int64_t i = 0; i < b; ++i) scenes.push_back(model::synthetic_inputs(cfg, model::SyntheticScene::typical(), gen));
+  for (std::int64_t i = 0; i < b; ++i)
+    scenes.push_back(model::synthetic_inputs(cfg, model::SyntheticScene::typical(), gen));
   TensorMap m;
-  for (const auto& key : std::vector<std::string>{"ego_current_state", "neighbor_agents_past", "static_objects", "lanes",
-                                                  "lanes_speed_limit", "lanes_has_speed_limit", "route_lanes",
-                                                  "route_lanes_speed_limit", "route_lanes_has_speed_limit"}) {
+  for (const auto& key : std::vector<std::string>{
+           "ego_current_state", "neighbor_agents_past", "static_objects", "lanes",
+           "lanes_speed_limit", "lanes_has_speed_limit", "route_lanes", "route_lanes_speed_limit",
+           "route_lanes_has_speed_limit"}) {
     std::vector<torch::Tensor> parts;
+    parts.reserve(scenes.size());
     for (const auto& s : scenes) parts.push_back(s.to_map().at(key));
     m[key] = torch::cat(parts);
   }
@@ -56,7 +59,8 @@ TensorMap synthetic_batch(const model::ModelConfig& cfg, std::int64_t b, at::Gen
   auto nb = torch::zeros({b, past.size(1), f, 3});
   nb.select(3, 0).copy_(now.select(2, 0).unsqueeze(-1) + now.select(2, 4).unsqueeze(-1) * t);
   nb.select(3, 1).copy_(now.select(2, 1).unsqueeze(-1) + now.select(2, 5).unsqueeze(-1) * t);
-  nb.select(3, 2).copy_(torch::atan2(now.select(2, 3), now.select(2, 2)).unsqueeze(-1).expand({b, past.size(1), f}));
+  nb.select(3, 2).copy_(
+      torch::atan2(now.select(2, 3), now.select(2, 2)).unsqueeze(-1).expand({b, past.size(1), f}));
   m["neighbor_agents_future"] = nb * valid.unsqueeze(-1);
   return m;
 }
@@ -118,18 +122,21 @@ TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions&
     const auto t0 = Clock::now();
     TensorMap raw;
     for (const auto& [k, v] : batch) raw[k] = v.clone();
-    const auto draws = detail::draw(ids, options.seed, it, mcfg.predicted_agents(), mcfg.future_len);
+    const auto draws =
+        detail::draw(ids, options.seed, it, mcfg.predicted_agents(), mcfg.future_len);
     augment_and_recenter(raw, config.augmentation, draws.coin, draws.uniform);
     const double t_data = ms_since(t0);
     const auto t1 = Clock::now();
-    const auto terms = detail::batch_loss(net, norm, std::move(raw), device, draws, config.alpha_planning);
+    const auto terms =
+        detail::batch_loss(net, norm, std::move(raw), device, draws, config.alpha_planning);
     const double t_fwd = ms_since(t1);
     const auto t2 = Clock::now();
     opt.zero_grad();
     terms.loss.backward();
     const double t_bwd = ms_since(t2);
     const auto t3 = Clock::now();
-    if (config.grad_clip > 0.0) torch::nn::utils::clip_grad_norm_(net->parameters(), config.grad_clip);
+    if (config.grad_clip > 0.0)
+      torch::nn::utils::clip_grad_norm_(net->parameters(), config.grad_clip);
     opt.step();
     if (config.ema) ema.update(*net);
     const double t_opt = ms_since(t3);

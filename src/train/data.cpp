@@ -4,10 +4,9 @@
 
 #include <algorithm>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <numeric>
 #include <random>
-
-#include <nlohmann/json.hpp>
 
 #include "dplan/core/error.hpp"
 #include "dplan/features/dataset.hpp"
@@ -30,15 +29,17 @@ struct StoreIndex {
 class StoreSource final : public SampleSource {
  public:
   StoreSource(std::shared_ptr<const StoreIndex> index, features::FeatureConfig cfg)
-      : index_(std::move(index)), cfg_(std::move(cfg)), store_(scenario::ScenarioStore::open(index_->path)) {}
+      : index_(std::move(index)), cfg_(cfg), store_(scenario::ScenarioStore::open(index_->path)) {}
   std::size_t size() const override { return index_->samples.size(); }
   std::string describe(std::size_t i) const override {
-    return index_->path + ":" + index_->samples[i].first + "@" + std::to_string(index_->samples[i].second);
+    return index_->path + ":" + index_->samples[i].first + "@" +
+           std::to_string(index_->samples[i].second);
   }
   features::FeatureSample get(std::size_t i) override {
     const auto& [id, step] = index_->samples.at(i);
     if (!cached_ || cached_->id != id) cached_ = store_.load(id);
-    return features::build_features(features::from_scenario(*cached_, step, /*with_future=*/true, cfg_), cfg_);
+    return features::build_features(
+        features::from_scenario(*cached_, step, /*with_future=*/true, cfg_), cfg_);
   }
 
  private:
@@ -50,13 +51,15 @@ class StoreSource final : public SampleSource {
 
 class NpzSource final : public SampleSource {
  public:
-  explicit NpzSource(std::shared_ptr<const std::vector<fs::path>> files) : files_(std::move(files)) {}
+  explicit NpzSource(std::shared_ptr<const std::vector<fs::path>> files)
+      : files_(std::move(files)) {}
   std::size_t size() const override { return files_->size(); }
   std::string describe(std::size_t i) const override { return (*files_)[i].string(); }
   features::FeatureSample get(std::size_t i) override {
     const auto& path = (*files_).at(i);
     auto s = features::from_npz(io::read_npz(path), path.string());
-    if (!s.has_future()) throw DataError(path.string(), "ego_agent_future", "training samples need futures");
+    if (!s.has_future())
+      throw DataError(path.string(), "ego_agent_future", "training samples need futures");
     return s;
   }
 
@@ -65,12 +68,13 @@ class NpzSource final : public SampleSource {
 };
 
 torch::Tensor stack_floats(const std::vector<features::FeatureSample>& ss,
-                           const std::vector<float> features::FeatureSample::*field, std::vector<int64_t> shape) {
+                           const std::vector<float> features::FeatureSample::*field,
+                           std::vector<int64_t> shape) {
   std::vector<int64_t> full{static_cast<int64_t>(ss.size())};
   full.insert(full.end(), shape.begin(), shape.end());
   auto out = torch::empty(full, torch::kFloat32);
   const int64_t per = std::accumulate(shape.begin(), shape.end(), int64_t{1}, std::multiplies<>());
-  float* dst = out.data_ptr<float>();
+  auto* dst = out.data_ptr<float>();
   for (std::size_t i = 0; i < ss.size(); ++i) {
     const auto& src = ss[i].*field;
     if (static_cast<int64_t>(src.size()) != per) throw Error("collate: inconsistent feature sizes");
@@ -80,13 +84,15 @@ torch::Tensor stack_floats(const std::vector<features::FeatureSample>& ss,
 }
 
 torch::Tensor stack_masks(const std::vector<features::FeatureSample>& ss,
-                          const std::vector<std::uint8_t> features::FeatureSample::*field, int64_t rows) {
+                          const std::vector<std::uint8_t> features::FeatureSample::*field,
+                          int64_t rows) {
   auto out = torch::empty({static_cast<int64_t>(ss.size()), rows, 1}, torch::kBool);
   bool* dst = out.data_ptr<bool>();
   for (std::size_t i = 0; i < ss.size(); ++i) {
     const auto& src = ss[i].*field;
     if (static_cast<int64_t>(src.size()) != rows) throw Error("collate: inconsistent mask sizes");
-    for (int64_t k = 0; k < rows; ++k) dst[static_cast<int64_t>(i) * rows + k] = src[static_cast<std::size_t>(k)] != 0;
+    for (int64_t k = 0; k < rows; ++k)
+      dst[static_cast<int64_t>(i) * rows + k] = src[static_cast<std::size_t>(k)] != 0;
   }
   return out;
 }
@@ -107,9 +113,11 @@ std::function<std::unique_ptr<SampleSource>()> open_sample_source(const std::str
       try {
         in >> j;
       } catch (const std::exception& e) {
-        throw DataError((p / "index.json").string(), "", std::string("malformed JSON: ") + e.what());
+        throw DataError((p / "index.json").string(), "",
+                        std::string("malformed JSON: ") + e.what());
       }
-      if (!j.is_array()) throw DataError((p / "index.json").string(), "", "expected a JSON list of file names");
+      if (!j.is_array())
+        throw DataError((p / "index.json").string(), "", "expected a JSON list of file names");
       for (const auto& f : j) {
         if (!f.is_string()) throw DataError((p / "index.json").string(), "", "expected file names");
         files->push_back(p / f.get<std::string>());
@@ -132,13 +140,15 @@ std::function<std::unique_ptr<SampleSource>()> open_sample_source(const std::str
     if (opt.max_scenarios > 0) f.limit = opt.max_scenarios;
     for (const auto& e : store.list(f)) {
       const scenario::Scenario sc = store.load(e.id);
-      for (std::size_t step : features::planning_steps(sc, opt.features, opt.stride_steps, opt.min_history_s)) {
+      for (std::size_t step :
+           features::planning_steps(sc, opt.features, opt.stride_steps, opt.min_history_s)) {
         index->samples.emplace_back(e.id, step);
       }
     }
   }
   if (index->samples.empty()) {
-    throw DataError(data, "split", "no training samples in split '" + opt.split + "' (scenarios too short?)");
+    throw DataError(data, "split",
+                    "no training samples in split '" + opt.split + "' (scenarios too short?)");
   }
   const auto cfg = opt.features;
   return [index, cfg] { return std::make_unique<StoreSource>(index, cfg); };
@@ -161,7 +171,8 @@ TensorMap collate(const std::vector<features::FeatureSample>& ss) {
   TensorMap m;
   m["ego_current_state"] = stack_floats(ss, &S::ego_current_state, {10});
   m["neighbor_agents_past"] = stack_floats(ss, &S::neighbor_agents_past, {a, t, 11});
-  m["static_objects"] = stack_floats(ss, &S::static_objects, {static_cast<int64_t>(d.static_num), 10});
+  m["static_objects"] =
+      stack_floats(ss, &S::static_objects, {static_cast<int64_t>(d.static_num), 10});
   m["lanes"] = stack_floats(ss, &S::lanes, {l, p, 12});
   m["lanes_speed_limit"] = stack_floats(ss, &S::lanes_speed_limit, {l, 1});
   m["lanes_has_speed_limit"] = stack_masks(ss, &S::lanes_has_speed_limit, l);
@@ -180,24 +191,28 @@ std::vector<std::size_t> epoch_order(std::size_t n, std::uint64_t seed, std::int
   // platform and standard library (std::shuffle's algorithm is unspecified).
   std::mt19937_64 rng(seed * 1000003ULL + static_cast<std::uint64_t>(epoch));
   for (std::size_t i = n; i > 1; --i) {
-    const std::size_t j = static_cast<std::size_t>(rng() % i);
+    const auto j = static_cast<std::size_t>(rng() % i);
     std::swap(order[i - 1], order[j]);
   }
   return order;
 }
 
-DataLoader::DataLoader(std::function<std::unique_ptr<SampleSource>()> factory, std::vector<std::size_t> order,
-                       std::size_t global_batch, int workers, int rank, int world_size, std::size_t first_batch)
+DataLoader::DataLoader(std::function<std::unique_ptr<SampleSource>()> factory,
+                       std::vector<std::size_t> order, std::size_t global_batch, int workers,
+                       int rank, int world_size, std::size_t first_batch)
     : factory_(std::move(factory)) {
-  if (global_batch == 0 || world_size < 1 || global_batch % static_cast<std::size_t>(world_size) != 0) {
-    throw ConfigError("training", "batch_size", "the global batch must be a positive multiple of the world size");
+  if (global_batch == 0 || world_size < 1 ||
+      global_batch % static_cast<std::size_t>(world_size) != 0) {
+    throw ConfigError("training", "batch_size",
+                      "the global batch must be a positive multiple of the world size");
   }
   local_batch_ = global_batch / static_cast<std::size_t>(world_size);
   num_batches_ = order.size() / global_batch;
   next_batch_ = std::min(first_batch, num_batches_);
   for (std::size_t b = next_batch_; b < num_batches_; ++b) {
     for (std::size_t k = 0; k < local_batch_; ++k) {
-      indices_.push_back(order[b * global_batch + static_cast<std::size_t>(rank) * local_batch_ + k]);
+      indices_.push_back(
+          order[b * global_batch + static_cast<std::size_t>(rank) * local_batch_ + k]);
     }
   }
   slots_.resize(indices_.size());
@@ -229,7 +244,9 @@ void DataLoader::work() {
     std::size_t i = 0;
     {
       std::unique_lock<std::mutex> lock(mu_);
-      cv_.wait(lock, [&] { return stop_ || claimed_ >= indices_.size() || claimed_ < consumed_ + window; });
+      cv_.wait(lock, [&] {
+        return stop_ || claimed_ >= indices_.size() || claimed_ < consumed_ + window;
+      });
       if (stop_ || claimed_ >= indices_.size() || error_) return;
       i = claimed_++;
     }

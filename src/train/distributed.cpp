@@ -102,6 +102,7 @@ void DistributedContext::average_gradients(const std::vector<torch::Tensor>& par
   }
   std::vector<torch::Tensor> flat{torch::cat([&] {
     std::vector<torch::Tensor> v;
+    v.reserve(grads.size());
     for (const auto& g : grads) v.push_back(g.reshape({-1}));
     return v;
   }())};

@@ -269,12 +269,12 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
       // Valid neighbour future points of this rank's share: the neighbour loss is a mean over
       // them, so ranks weight theirs by their share of the global count and the all-reduced
       // gradient is that of one process on the whole global batch.
-      const double nb_valid = batch->tensors.at("neighbor_agents_future")
-                                  .narrow(1, 0, mcfg.predicted_neighbor_num)
-                                  .ne(0)
-                                  .any(-1)
-                                  .sum()
-                                  .item<double>();
+      const auto nb_valid = batch->tensors.at("neighbor_agents_future")
+                                .narrow(1, 0, mcfg.predicted_neighbor_num)
+                                .ne(0)
+                                .any(-1)
+                                .sum()
+                                .item<double>();
       const auto terms =
           batch_loss(net, norm, std::move(batch->tensors), device, draws, cfg.alpha_planning);
       torch::Tensor objective = terms.loss;
@@ -294,7 +294,7 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
       if (ema) ema->update(*net);
       ++st.step;
       ++st.batch_in_epoch;
-      const double loss = terms.loss.item<double>();
+      const auto loss = terms.loss.item<double>();
       if (!std::isfinite(loss))
         throw Error(fmt::format("training diverged: loss {} at step {}", loss, st.step));
       window_loss += loss;

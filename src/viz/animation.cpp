@@ -3,13 +3,13 @@
 #include <fcntl.h>
 #include <fmt/format.h>
 #include <gif_lib.h>
-#include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <cerrno>
 #include <cmath>
+#include <csignal>
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
@@ -19,8 +19,6 @@
 #include "dplan/core/atomic_file.hpp"
 #include "dplan/core/error.hpp"
 #include "dplan/viz/run_dir.hpp"
-
-extern char** environ;
 
 namespace dplan::viz {
 
@@ -313,6 +311,7 @@ Mp4Writer::Mp4Writer(fs::path path, int width, int height, double fps)
                                          "mp4",
                                          m.tmp.string()};
   std::vector<char*> argv;
+  argv.reserve(args.size() + 1);
   for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
   argv.push_back(nullptr);
   int fds[2];

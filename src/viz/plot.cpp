@@ -183,7 +183,7 @@ double percentile(std::vector<double> v, double q) {
   if (v.empty()) return NAN;
   std::sort(v.begin(), v.end());
   const double pos = q * static_cast<double>(v.size() - 1);
-  const std::size_t i = static_cast<std::size_t>(std::floor(pos));
+  const auto i = static_cast<std::size_t>(std::floor(pos));
   const std::size_t j = std::min(i + 1, v.size() - 1);
   return v[i] + (pos - static_cast<double>(i)) * (v[j] - v[i]);
 }

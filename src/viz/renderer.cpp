@@ -31,8 +31,8 @@ void extend(Aabb& b, const Vec2& p) {
 }
 
 Aabb empty_box() {
-  constexpr double inf = std::numeric_limits<double>::infinity();
-  return {{inf, inf}, {-inf, -inf}};
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  return {{kInf, kInf}, {-kInf, -kInf}};
 }
 
 void extend(Aabb& b, const Aabb& o) {
@@ -141,6 +141,7 @@ class SceneDrawer {
             const std::vector<double>& dashes = {}) {
     if (l.size() < 2 || !overlaps(bounds_of(l.points()), visible_)) return;
     std::vector<double> d;
+    d.reserve(dashes.size());
     for (double v : dashes) d.push_back(v * u_);
     c_.polyline(to_px(l.points()), color, px(width), d);
   }
@@ -266,6 +267,7 @@ class SceneDrawer {
     b.width = std::max(b.width, min_m);
     const auto corners = b.corners();
     std::vector<Vec2> pts;
+    pts.reserve(corners.size());
     for (const auto& p : corners) pts.push_back(t_.to_pixel(p));
     if (!overlaps(bounds_of({corners.begin(), corners.end()}), visible_)) return;
     c_.polygon_path(pts);

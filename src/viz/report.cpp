@@ -258,13 +258,13 @@ fs::path resolve_store(const ReportOptions& o, const std::vector<RunData>& runs,
   }
   for (const auto& r : runs) {
     if (r.summary.store.empty()) continue;
-    const fs::path s = r.summary.store;
+    fs::path s = r.summary.store;
     if (fs::exists(s)) return s;
     // A relative path in summary.json is relative to where simulate ran; try the run's parent.
     if (s.is_relative() && fs::exists(r.summary.dir.parent_path() / s))
       return r.summary.dir.parent_path() / s;
   }
-  notes.push_back("no scenario store found (pass --store): no thumbnails");
+  notes.emplace_back("no scenario store found (pass --store): no thumbnails");
   return {};
 }
 
@@ -345,7 +345,7 @@ ReportResult write_report(const ReportOptions& o) {
         try {
           histories[k] = read_run_history(runs[k].summary.dir, info.id, *sc);
         } catch (const DataError& e) {
-          result.notes.push_back(e.what());
+          result.notes.emplace_back(e.what());
         }
       }
     }
@@ -430,7 +430,7 @@ ReportResult write_report(const ReportOptions& o) {
        "</thead><tbody>\n";
   for (std::size_t k = 0; k < runs.size(); ++k) {
     const auto& r = runs[k];
-    h << "<tr><td class=\"l\"><span class=\"swatch\" style=\"background:" << to_hex(series_color(k))
+    h << R"(<tr><td class="l"><span class="swatch" style="background:)" << to_hex(series_color(k))
       << "\"></span>" << esc(r.label) << "</td><td class=\"l\">" << esc(r.summary.dir.string())
       << "</td><td class=\"l\">" << esc(r.summary.store) << "</td><td>" << r.summary.num_scenarios
       << "</td><td>" << r.summary.num_failed << "</td></tr>\n";
@@ -476,7 +476,7 @@ ReportResult write_report(const ReportOptions& o) {
   const double best_cls =
       best_of([](const RunData& r) { return std::optional<double>(r.summary.cls); });
   for (const auto& r : runs) {
-    h << "<tr data-run=\"" << esc(r.label) << "\"><td class=\"l\">" << esc(r.label) << "</td>";
+    h << "<tr data-run=\"" << esc(r.label) << R"("><td class="l">)" << esc(r.label) << "</td>";
     h << "<td class=\"" << (runs.size() > 1 && r.summary.cls >= best_cls - 1e-9 ? "best" : "")
       << "\">" << fmt_score(r.summary.cls) << "</td>";
     for (const auto& k : metric_keys) {
@@ -581,8 +581,8 @@ ReportResult write_report(const ReportOptions& o) {
        "data-key=\"id\" data-type=\"text\">scenario</th><th class=\"l sortable\" data-key=\"tags\" "
        "data-type=\"text\">tags</th>";
   for (std::size_t k = 0; k < runs.size(); ++k)
-    h << "<th class=\"sortable\" data-key=\"cls" << k << "\" data-type=\"num\"><span "
-      << "class=\"swatch\" style=\"background:" << to_hex(series_color(k)) << "\"></span>"
+    h << R"(<th class="sortable" data-key="cls)" << k << R"(" data-type="num"><span )"
+      << R"(class="swatch" style="background:)" << to_hex(series_color(k)) << "\"></span>"
       << esc(runs[k].label) << "</th>";
   if (runs.size() > 1)
     h << "<th class=\"sortable\" data-key=\"spread\" data-type=\"num\" title=\"best minus worst "
@@ -608,8 +608,8 @@ ReportResult write_report(const ReportOptions& o) {
     h << "<tr data-id=\"" << esc(info.id) << "\" data-search=\"" << esc(search) << "\""
       << (differs ? " class=\"differs\"" : "") << "><td class=\"l\">";
     if (!info.thumb.empty()) {
-      h << "<a href=\"" << url(info.full) << "\" class=\"media\" title=\"" << esc(info.id)
-        << "\"><img class=\"thumb\" src=\"" << url(info.thumb) << "\" alt=\"" << esc(info.id)
+      h << "<a href=\"" << url(info.full) << R"(" class="media" title=")" << esc(info.id)
+        << R"("><img class="thumb" src=")" << url(info.thumb) << "\" alt=\"" << esc(info.id)
         << "\"></a>";
     }
     h << "</td><td class=\"l\">" << esc(info.id) << "</td><td class=\"l\">" << esc(tags) << "</td>";
@@ -618,7 +618,7 @@ ReportResult write_report(const ReportOptions& o) {
       if (!score[k]) {
         const auto f = r.failed.find(info.id);
         if (f != r.failed.end()) {
-          h << "<td class=\"failed\" data-v=\"\" title=\"" << esc(f->second) << "\">failed</td>";
+          h << R"(<td class="failed" data-v="" title=")" << esc(f->second) << "\">failed</td>";
         } else {
           h << "<td data-v=\"\">&ndash;</td>";
         }
@@ -646,12 +646,12 @@ ReportResult write_report(const ReportOptions& o) {
         << esc(lost.empty() ? "every metric 1" : join(lost, ", ")) << "\">" << fmt_score(*score[k]);
       const auto m = r.media.find(info.id);
       if (m != r.media.end())
-        h << "<a class=\"media\" href=\"" << url(m->second) << "\" title=\"" << esc(info.id)
+        h << R"(<a class="media" href=")" << url(m->second) << "\" title=\"" << esc(info.id)
           << " &middot; " << esc(r.label) << "\">&#9654;</a>";
       h << "</td>";
     }
     if (runs.size() > 1)
-      h << "<td class=\"spread\" data-v=\"" << (any ? fmt::format("{:.4f}", spread) : "") << "\">"
+      h << R"(<td class="spread" data-v=")" << (any ? fmt::format("{:.4f}", spread) : "") << "\">"
         << (any ? fmt_score(spread) : "&ndash;") << "</td>";
     h << "</tr>\n";
   }

@@ -60,9 +60,9 @@ sim::PlanStatus parse_status(const std::string& s) {
 // The run records the vehicle's name and size; rebuild the rest from the scenario's or a known
 // vehicle, or with the Pacifica's proportions.
 scenario::VehicleParameters vehicle_from(const json& v, const scenario::Scenario& sc) {
-  const std::string name = get_or<std::string>(v, "name", "");
-  const double length = get_or<double>(v, "length_m", 0.0);
-  const double width = get_or<double>(v, "width_m", 0.0);
+  const auto name = get_or<std::string>(v, "name", "");
+  const auto length = get_or<double>(v, "length_m", 0.0);
+  const auto width = get_or<double>(v, "width_m", 0.0);
   auto same = [&](const scenario::VehicleParameters& p) {
     return std::abs(p.length_m - length) < 1e-6 && std::abs(p.width_m - width) < 1e-6;
   };
@@ -118,7 +118,7 @@ RunSummary read_run_summary(const fs::path& dir) {
     } else {
       guide = get_or<std::string>(g, "guide", "");
     }
-    const double scale = get_or<double>(g, "scale", 1.0);
+    const auto scale = get_or<double>(g, "scale", 1.0);
     r.guidance = scale == 1.0 ? guide : fmt::format("{} x{:g}", guide, scale);
   }
   r.cls = get<double>(j, "score", file, "");

@@ -175,11 +175,11 @@ ConsistencyReport check_scenario(const scenario::Scenario& sc) {
 
   // Nothing overlaps at the planning start.
   {
-    const std::size_t s = static_cast<std::size_t>(sc.current_step);
+    const auto s = static_cast<std::size_t>(sc.current_step);
     std::vector<std::pair<std::string, geometry::OrientedBox>> boxes;
-    if (sc.ego.states[s].valid) boxes.push_back({"ego", sc.ego.box(s)});
+    if (sc.ego.states[s].valid) boxes.emplace_back("ego", sc.ego.box(s));
     for (const auto& t : sc.tracks) {
-      if (const auto* a = t.at(s)) boxes.push_back({t.source_id, a->box()});
+      if (const auto* a = t.at(s)) boxes.emplace_back(t.source_id, a->box());
     }
     for (std::size_t a = 0; a < boxes.size(); ++a) {
       for (std::size_t b = a + 1; b < boxes.size(); ++b) {

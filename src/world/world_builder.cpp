@@ -2,7 +2,6 @@
 
 #include <fcntl.h>
 #include <fmt/format.h>
-#include <signal.h>
 #include <sys/prctl.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
@@ -11,6 +10,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <chrono>
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -64,6 +64,11 @@ void read_summary(const fs::path& file, TaskSummary& s) {
 struct TempDir {
   fs::path path;
   bool keep = false;
+  TempDir() = default;
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+  TempDir(TempDir&&) = delete;
+  TempDir& operator=(TempDir&&) = delete;
   ~TempDir() {
     if (!keep && !path.empty()) {
       std::error_code ec;
@@ -96,6 +101,11 @@ struct Worker {
 // Children still running when the build fails are stopped.
 struct WorkerGuard {
   std::vector<Worker>* running;
+  explicit WorkerGuard(std::vector<Worker>* workers) : running(workers) {}
+  WorkerGuard(const WorkerGuard&) = delete;
+  WorkerGuard& operator=(const WorkerGuard&) = delete;
+  WorkerGuard(WorkerGuard&&) = delete;
+  WorkerGuard& operator=(WorkerGuard&&) = delete;
   ~WorkerGuard() {
     for (const Worker& w : *running) {
       ::kill(w.pid, SIGKILL);
@@ -349,10 +359,10 @@ BuildReport build_world(const WorldPreset& preset, const BuildOptions& options,
                                                      scenario::ScenarioStore::Mode::kReadOnly);
       for (const auto& [id, type] : items) {
         scenario::Scenario sc = src.load(id);
-        sc.id = id + "-" + type;
+        sc.id = fmt::format("{}-{}", id, type);
         sc.split = "bench14";
         sc.tags = {type};
-        bench.push_back({sc.id, std::move(sc)});
+        bench.emplace_back(sc.id, std::move(sc));
       }
     }
     std::sort(bench.begin(), bench.end(),

@@ -52,6 +52,6 @@ struct OpenLoopResult {
 /// Empty errors (count 0) when the history has no recorded plans.
 OpenLoopResult open_loop_metrics(const sim::SimulationHistory& history,
                                  const scenario::Scenario& scenario,
-                                 const OpenLoopConfig& config = {});
+                                 const OpenLoopConfig& cfg = {});
 
 }  // namespace dplan::metrics

@@ -60,11 +60,11 @@ struct ScenarioScore {
 /// empty it is rebuilt from the scenario). Throws dplan::Error for an invalid config or a
 /// history whose arrays disagree in length.
 ScenarioScore score_scenario(const sim::SimulationHistory& history,
-                             const scenario::Scenario& scenario, const MetricsConfig& config = {});
+                             const scenario::Scenario& scenario, const MetricsConfig& cfg = {});
 
 /// Π multipliers × Σ w·s / Σ w over the metrics whose score is not None (0 when no averaged
 /// metric has a score), as nuPlan's WeightedAverageMetricAggregator.
-double combine_scores(const std::vector<MetricResult>& metrics, const MetricsConfig& config = {});
+double combine_scores(const std::vector<MetricResult>& metrics, const MetricsConfig& cfg = {});
 
 struct Aggregate {
   double score = 0.0;  ///< mean scenario score in [0, 1] (nuPlan's final_score)

@@ -55,7 +55,7 @@ struct Checkpoint {
   ModelConfig config;
   Normalization normalization = Normalization::official();
   StateDict weights;
-  StateDict ema;  ///< empty when the file holds no EMA copy
+  StateDict ema;                                ///< empty when the file holds no EMA copy
   std::map<std::string, std::string> metadata;  ///< free-form (source, step, ...)
 
   /// EMA weights when present and `prefer_ema`, else the raw weights.
@@ -68,7 +68,7 @@ struct Checkpoint {
 };
 
 /// Atomic write (temporary file + rename); throws dplan::DataError on I/O failure.
-void save_checkpoint(const Checkpoint& checkpoint, const std::filesystem::path& path);
+void save_checkpoint(const Checkpoint& ck, const std::filesystem::path& path);
 /// Throws CheckpointError naming the file and the key: not a zip, truncated, no header, a
 /// newer format version, invalid config or normalizer, a missing / unexpected / mis-shaped /
 /// non-finite weight.

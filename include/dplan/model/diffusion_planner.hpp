@@ -28,7 +28,7 @@ namespace dplan::model {
 class DiffusionPlannerImpl : public torch::nn::Module {
  public:
   /// Builds the network and initializes it as the official code does, from `init_seed`.
-  explicit DiffusionPlannerImpl(const ModelConfig& config, std::uint64_t init_seed = 0);
+  explicit DiffusionPlannerImpl(ModelConfig config, std::uint64_t init_seed = 0);
 
   const ModelConfig& config() const { return config_; }
   Encoder& encoder() { return encoder_; }  ///< encoder.encoder
@@ -43,9 +43,9 @@ class DiffusionPlannerImpl : public torch::nn::Module {
   /// normalized inputs -> encoding [B, 107, D], token mask [B, 107].
   EncoderOutput encode(const ModelInputs& normalized);
   /// [B, 11, 4]: ego_current_state[:, :4] and neighbor_agents_past[:, :10, -1, :4].
-  torch::Tensor current_states(const ModelInputs& normalized) const;
+  torch::Tensor current_states(const ModelInputs& in) const;
   /// [B, 10] bool: the neighbour's current (x, y, cos, sin) is all zero.
-  torch::Tensor neighbor_current_mask(const ModelInputs& normalized) const;
+  torch::Tensor neighbor_current_mask(const ModelInputs& in) const;
 
   /// The official training forward: x0 = DiT(x_t, t | encoder(inputs)). x_t [B, 11, 81, 4]
   /// normalized (index 0 = current state), t [B] -> x0 [B, 11, 81, 4].

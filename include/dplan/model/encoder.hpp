@@ -114,7 +114,7 @@ struct EncoderOutput {
 class EncoderImpl : public torch::nn::Module {
  public:
   explicit EncoderImpl(const ModelConfig& config);
-  EncoderOutput forward(const ModelInputs& normalized);
+  EncoderOutput forward(const ModelInputs& in);
 
   AgentFusionEncoder neighbor_encoder{nullptr};
   StaticFusionEncoder static_encoder{nullptr};

@@ -25,7 +25,7 @@ struct SceneCounts {
 };
 
 /// Counts of sample 0 of normalized (or raw: the zero tests are the same) inputs.
-SceneCounts count_scene(const ModelInputs& inputs, const ModelConfig& config);
+SceneCounts count_scene(const ModelInputs& inputs, const ModelConfig& cfg);
 
 struct PlanFlops {
   double encoder = 0;   ///< encoders + fusion transformer

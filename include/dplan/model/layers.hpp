@@ -52,7 +52,7 @@ class Stochastic {
 };
 
 /// Sets the dropout generator of every Stochastic module below (and including) `root`.
-void set_dropout_generator(torch::nn::Module& root, c10::optional<at::Generator> generator);
+void set_dropout_generator(torch::nn::Module& root, const c10::optional<at::Generator>& generator);
 
 namespace detail {
 class LinearKernel;

@@ -33,12 +33,12 @@ namespace dplan::planners {
 struct DiffusionPlannerConfig {
   std::string checkpoint;  ///< .dpt or official-key .npz; empty: default_checkpoint()
   std::string device = "cpu";
-  int threads = 1;             ///< intra-op threads (0: leave libtorch's setting)
-  std::int64_t samples = 1;    ///< K samples per plan; the driven plan is sample 0
-  double temperature = 0.5;    ///< x_T = temperature * N(0, I) (official 0.5)
+  int threads = 1;           ///< intra-op threads (0: leave libtorch's setting)
+  std::int64_t samples = 1;  ///< K samples per plan; the driven plan is sample 0
+  double temperature = 0.5;  ///< x_T = temperature * N(0, I) (official 0.5)
   std::int64_t solver_steps = 10;
-  std::uint64_t seed = 0;      ///< the noise generator is re-seeded at every initialisation
-  bool use_route = true;       ///< false: route lanes zeroed (the multi-modality experiment)
+  std::uint64_t seed = 0;        ///< the noise generator is re-seeded at every initialisation
+  bool use_route = true;         ///< false: route lanes zeroed (the multi-modality experiment)
   bool use_speed_limits = true;  ///< false: lane speed limits masked from the model
   features::FeatureConfig features;
   /// Classifier guidance: `--guide` specs ("collision:1", "speed:0.5,v_low=10,v_high=14",
@@ -57,10 +57,10 @@ std::string default_checkpoint();
 struct DiffusionPlan {
   sim::PlanStatus status = sim::PlanStatus::kOk;
   std::string message;
-  std::vector<std::int64_t> times_us;            ///< [80] now + 0.1 s ... now + 8 s
-  std::vector<geometry::Pose2> ego;              ///< [80] rear axle, world frame
+  std::vector<std::int64_t> times_us;                 ///< [80] now + 0.1 s ... now + 8 s
+  std::vector<geometry::Pose2> ego;                   ///< [80] rear axle, world frame
   std::vector<std::vector<geometry::Pose2>> samples;  ///< [K][80] (K >= 1; samples[0] == ego)
-  std::vector<sim::Prediction> predictions;      ///< the predicted neighbours (world frame)
+  std::vector<sim::Prediction> predictions;           ///< the predicted neighbours (world frame)
   /// With guidance: each term's (unweighted) energy of the driven plan (sample 0).
   std::vector<std::pair<std::string, double>> energies;
 };
@@ -80,6 +80,10 @@ sim::Trajectory braking_trajectory(const sim::EgoDynamicState& now, double horiz
 class DiffusionPlanner final : public sim::Planner {
  public:
   explicit DiffusionPlanner(DiffusionPlannerConfig config);
+  DiffusionPlanner(const DiffusionPlanner&) = delete;
+  DiffusionPlanner& operator=(const DiffusionPlanner&) = delete;
+  DiffusionPlanner(DiffusionPlanner&&) = delete;
+  DiffusionPlanner& operator=(DiffusionPlanner&&) = delete;
   ~DiffusionPlanner() override;
 
   std::string name() const override { return "diffusion"; }

@@ -76,7 +76,7 @@ class KinematicBicycleModel {
   explicit KinematicBicycleModel(scenario::VehicleParameters vehicle,
                                  BicycleModelConfig config = {});
   /// One forward-Euler step of dt seconds under the (filtered) commands.
-  EgoDynamicState propagate(const EgoDynamicState& state, const TrackerCommand& command,
+  EgoDynamicState propagate(const EgoDynamicState& state, const TrackerCommand& cmd,
                             double dt) const;
 
  private:
@@ -87,8 +87,8 @@ class KinematicBicycleModel {
 /// Tracker + motion model, as nuPlan's TwoStageController.
 class TwoStageController {
  public:
-  explicit TwoStageController(scenario::VehicleParameters vehicle, LqrTrackerConfig tracker = {},
-                              BicycleModelConfig model = {});
+  explicit TwoStageController(const scenario::VehicleParameters& vehicle,
+                              LqrTrackerConfig tracker = {}, BicycleModelConfig model = {});
   /// The ego state at `next_time_us` after following `trajectory` from `state`.
   EgoDynamicState step(const EgoDynamicState& state, const Trajectory& trajectory,
                        std::int64_t next_time_us) const;

@@ -40,7 +40,7 @@ class InterpolatedPath {
   /// Pose at arc length s, clamped to [0, length].
   geometry::Pose2 pose_at(double s) const;
   /// The path shifted sideways by `offset` (> 0 left) at every vertex along its heading + pi/2.
-  InterpolatedPath offset(double offset) const;
+  InterpolatedPath offset(double d) const;
 
  private:
   std::vector<geometry::Pose2> discrete_;

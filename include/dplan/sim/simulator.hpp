@@ -58,6 +58,6 @@ bool usable_log_state(const scenario::EgoState& s);
 /// Runs one scenario. Throws dplan::DataError for a scenario the simulation cannot start
 /// (too short, no valid or a non-finite ego at the start) and propagates planner exceptions.
 SimulationHistory simulate(const scenario::Scenario& scenario, Planner& planner,
-                           const SimulationConfig& config);
+                           const SimulationConfig& cfg);
 
 }  // namespace dplan::sim

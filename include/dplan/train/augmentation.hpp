@@ -25,13 +25,13 @@ using TensorMap = std::map<std::string, torch::Tensor>;
 
 /// In place. `generator` supplies every random number (CPU generator; the batch may live on any
 /// device). Returns the per-sample mask of perturbed samples [B] (bool).
-torch::Tensor augment_and_recenter(TensorMap& batch, const AugmentationConfig& config,
+torch::Tensor augment_and_recenter(TensorMap& batch, const AugmentationConfig& cfg,
                                    torch::Generator& generator);
 
 /// The same with the random numbers given: `coin` [B] and `uniform` [B,9], both U(0,1) (any
 /// device). The trainer draws them per sample from (seed, epoch, index), so that a sample's
 /// perturbation does not depend on the batch it lands in, the rank that reads it, or a resume.
-torch::Tensor augment_and_recenter(TensorMap& batch, const AugmentationConfig& config,
+torch::Tensor augment_and_recenter(TensorMap& batch, const AugmentationConfig& cfg,
                                    const torch::Tensor& coin, const torch::Tensor& uniform);
 
 /// The quintic reconnection alone: future [B,80,3] rebuilt for t = 0.1..2.0 s from the current

@@ -52,7 +52,7 @@ struct TrainConfig {
   static std::vector<std::string> names();
   /// A JSON file written by to_json() (unknown keys are an error, missing keys keep defaults).
   static TrainConfig load(const std::string& path);
-  static TrainConfig from_json(const std::string& json, const std::string& origin);
+  static TrainConfig from_json(const std::string& text, const std::string& origin);
   std::string to_json() const;
   /// Throws dplan::ConfigError naming the field.
   void validate() const;

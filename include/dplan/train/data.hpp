@@ -40,10 +40,10 @@ class SampleSource {
 };
 
 struct SourceOptions {
-  std::string split = "train";        ///< store sources: the split; "" = all scenarios
-  std::size_t stride_steps = 5;       ///< store sources: a sample every this many steps
-  double min_history_s = 2.0;         ///< store sources: history before a sample's step
-  std::size_t max_scenarios = 0;      ///< 0 = all
+  std::string split = "train";    ///< store sources: the split; "" = all scenarios
+  std::size_t stride_steps = 5;   ///< store sources: a sample every this many steps
+  double min_history_s = 2.0;     ///< store sources: history before a sample's step
+  std::size_t max_scenarios = 0;  ///< 0 = all
   features::FeatureConfig features;
 };
 
@@ -56,7 +56,7 @@ std::function<std::unique_ptr<SampleSource>()> open_sample_source(const std::str
 
 /// Stacks samples into a batch of raw tensors under the official keys (CPU, float32; bool for
 /// the *_has_speed_limit masks). Futures must be present.
-TensorMap collate(const std::vector<features::FeatureSample>& samples);
+TensorMap collate(const std::vector<features::FeatureSample>& ss);
 
 /// The order of an epoch: a permutation of [0, n) from (seed, epoch), the same on every rank and
 /// on resume. `drop_last` batches only.
@@ -75,7 +75,8 @@ struct Batch {
 class DataLoader {
  public:
   DataLoader(std::function<std::unique_ptr<SampleSource>()> factory, std::vector<std::size_t> order,
-             std::size_t global_batch, int workers, int rank = 0, int world_size = 1, std::size_t first_batch = 0);
+             std::size_t global_batch, int workers, int rank = 0, int world_size = 1,
+             std::size_t first_batch = 0);
   DataLoader(const DataLoader&) = delete;
   DataLoader& operator=(const DataLoader&) = delete;
   DataLoader(DataLoader&&) = delete;

@@ -35,6 +35,7 @@ struct TrainHooks {
 /// stopped (weights, EMA, optimiser, schedule, random state, data order); the config must be the
 /// one in RUN/config.json. Checkpoints are written atomically (temporary file, fsync, rename).
 /// Distributed when WORLD_SIZE > 1 (see distributed.hpp); rank 0 writes the run directory.
-TrainResult train(TrainConfig config, const std::filesystem::path& run_dir, bool resume, const TrainHooks& hooks = {});
+TrainResult train(TrainConfig cfg, const std::filesystem::path& run_dir, bool resume,
+                  const TrainHooks& hooks = {});
 
 }  // namespace dplan::train

@@ -33,6 +33,8 @@ class GifWriter {
   GifWriter(std::filesystem::path path, int width, int height, int delay_cs);
   GifWriter(const GifWriter&) = delete;
   GifWriter& operator=(const GifWriter&) = delete;
+  GifWriter(GifWriter&&) = delete;
+  GifWriter& operator=(GifWriter&&) = delete;
   ~GifWriter();
   /// Throws dplan::Error when the image size differs from the writer's.
   void add(const Image& frame);
@@ -55,6 +57,8 @@ class Mp4Writer {
   Mp4Writer(std::filesystem::path path, int width, int height, double fps);
   Mp4Writer(const Mp4Writer&) = delete;
   Mp4Writer& operator=(const Mp4Writer&) = delete;
+  Mp4Writer(Mp4Writer&&) = delete;
+  Mp4Writer& operator=(Mp4Writer&&) = delete;
   ~Mp4Writer();
   void add(const Image& frame);
   void finish();

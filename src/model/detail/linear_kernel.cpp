@@ -53,8 +53,8 @@ constexpr int kMr512 = 12;
 template <int MR, bool ROW_BIAS>
 __attribute__((target("avx512f"))) void block_avx512(const float* x, std::int64_t ldx,
                                                      std::int64_t k_len, const float* panel,
-                                                     const float* bias, float* y,
-                                                     std::int64_t ldy, int ncols) {
+                                                     const float* bias, float* y, std::int64_t ldy,
+                                                     int ncols) {
   const __mmask16 m0 = ncols >= 16 ? __mmask16(0xFFFF) : __mmask16((1u << ncols) - 1u);
   const int rest = ncols - 16;
   const __mmask16 m1 =
@@ -182,7 +182,7 @@ void LinearKernel::pack(const torch::Tensor& weight) {
   p->n = n;
   p->k = k;
   p->panels = (n + p->width - 1) / p->width;
-  const std::size_t count = static_cast<std::size_t>(p->panels * k * p->width);
+  const auto count = static_cast<std::size_t>(p->panels * k * p->width);
   const std::size_t bytes = ((count * sizeof(float) + 63) / 64) * 64;
   p->data.reset(static_cast<float*>(std::aligned_alloc(64, bytes)));
   TORCH_CHECK(p->data, "LinearKernel: out of memory packing a ", n, "x", k, " weight");
@@ -224,13 +224,13 @@ torch::Tensor LinearKernel::run(const torch::Tensor& x, const torch::Tensor& wei
   }
   const float* xptr = xc.data_ptr<float>();
   const std::int64_t ldx = xc.stride(0);
-  float* yptr = y.data_ptr<float>();
+  auto* yptr = y.data_ptr<float>();
   const Packed& pk = *packed_;
 #ifdef DPLAN_X86_KERNELS
   const bool wide = pk.width == 32;
   const int mr = wide ? kMr512 : kMr256;
-  static constexpr auto t512 = avx512_table<false>(std::make_integer_sequence<int, kMr512>{});
-  static constexpr auto t256 = avx2_table(std::make_integer_sequence<int, kMr256>{});
+  static constexpr auto kTable512 = avx512_table<false>(std::make_integer_sequence<int, kMr512>{});
+  static constexpr auto kTable256 = avx2_table(std::make_integer_sequence<int, kMr256>{});
   auto work = [&](std::int64_t begin, std::int64_t end) {
     for (std::int64_t panel = begin; panel < end; ++panel) {
       const float* pp = pk.data.get() + panel * k * pk.width;
@@ -239,7 +239,7 @@ torch::Tensor LinearKernel::run(const torch::Tensor& x, const torch::Tensor& wei
       const float* pb = bptr ? bptr + n0 : nullptr;
       for (std::int64_t r = 0; r < m; r += mr) {
         const int rows = static_cast<int>(std::min<std::int64_t>(mr, m - r));
-        const BlockFn fn = wide ? t512[rows - 1] : t256[rows - 1];
+        const BlockFn fn = wide ? kTable512[rows - 1] : kTable256[rows - 1];
         fn(xptr + r * ldx, ldx, k, pp, pb, yptr + r * n + n0, n, ncols);
       }
     }
@@ -263,9 +263,9 @@ torch::Tensor LinearKernel::run_rows(const torch::Tensor& weight, const torch::T
   TORCH_CHECK(x.dim() == 2 && x.scalar_type() == torch::kFloat && x.is_cpu(),
               "LinearKernel::run_rows: x must be a 2-d CPU float tensor");
   TORCH_CHECK(token_mixing_supported(), "LinearKernel::run_rows: needs AVX-512");
-  TORCH_CHECK(weight.dim() == 2 && weight.size(1) == x.size(0) &&
-                  weight.scalar_type() == torch::kFloat,
-              "LinearKernel::run_rows: weight ", weight.sizes(), " does not match x ", x.sizes());
+  TORCH_CHECK(
+      weight.dim() == 2 && weight.size(1) == x.size(0) && weight.scalar_type() == torch::kFloat,
+      "LinearKernel::run_rows: weight ", weight.sizes(), " does not match x ", x.sizes());
   const auto w = weight.contiguous();
   const auto xc = x.stride(1) == 1 ? x : x.contiguous();
   const std::int64_t m = w.size(0), k = w.size(1), r = xc.size(1), ldx = xc.stride(0);
@@ -276,7 +276,7 @@ torch::Tensor LinearKernel::run_rows(const torch::Tensor& weight, const torch::T
   // ([panel][k][32], zero-padded), a copy of rows of 32 floats.
   constexpr int kWidth = 32;
   const std::int64_t panels = (r + kWidth - 1) / kWidth;
-  const std::size_t count = static_cast<std::size_t>(panels * k * kWidth);
+  const auto count = static_cast<std::size_t>(panels * k * kWidth);
   if (scratch_size_ < count) {
     const std::size_t bytes = ((count * sizeof(float) + 63) / 64) * 64;
     scratch_.reset(static_cast<float*>(std::aligned_alloc(64, bytes)));
@@ -292,8 +292,8 @@ torch::Tensor LinearKernel::run_rows(const torch::Tensor& weight, const torch::T
     bc = bias.contiguous();
     bptr = bc.data_ptr<float>();
   }
-  float* yptr = y.data_ptr<float>();
-  static constexpr auto table = avx512_table<true>(std::make_integer_sequence<int, kMr512>{});
+  auto* yptr = y.data_ptr<float>();
+  static constexpr auto kTable = avx512_table<true>(std::make_integer_sequence<int, kMr512>{});
   auto work = [&](std::int64_t begin, std::int64_t end) {
     for (std::int64_t panel = begin; panel < end; ++panel) {
       const std::int64_t c0 = panel * kWidth;
@@ -301,12 +301,13 @@ torch::Tensor LinearKernel::run_rows(const torch::Tensor& weight, const torch::T
       float* pp = packed + panel * k * kWidth;
       for (std::int64_t kk = 0; kk < k; ++kk) {
         std::memcpy(pp + kk * kWidth, src + kk * ldx + c0, sizeof(float) * ncols);
-        if (ncols < kWidth) std::memset(pp + kk * kWidth + ncols, 0, sizeof(float) * (kWidth - ncols));
+        if (ncols < kWidth)
+          std::memset(pp + kk * kWidth + ncols, 0, sizeof(float) * (kWidth - ncols));
       }
       for (std::int64_t row = 0; row < m; row += kMr512) {
         const int rows = static_cast<int>(std::min<std::int64_t>(kMr512, m - row));
-        table[rows - 1](wptr + row * k, k, k, pp, bptr ? bptr + row : nullptr, yptr + row * r + c0,
-                        r, ncols);
+        kTable[rows - 1](wptr + row * k, k, k, pp, bptr ? bptr + row : nullptr, yptr + row * r + c0,
+                         r, ncols);
       }
     }
   };

@@ -322,7 +322,7 @@ DiffusionPlan DiffusionPlanner::plan_sample(const features::FeatureSample& sampl
     // Neighbour rows 1..10 are feature rows 0..9 (the nearest agents); rows of missing
     // neighbours come back as zeros and are skipped.
     for (int64_t a = 1; a < agents; ++a) {
-      const std::size_t row = static_cast<std::size_t>(a - 1);
+      const auto row = static_cast<std::size_t>(a - 1);
       if (row >= sample.neighbor_ids.size() || sample.neighbor_ids[row] < 0) continue;
       if (pred[0][a].abs().sum().item<double>() == 0.0) continue;
       sim::Prediction p;

@@ -155,7 +155,7 @@ Image Canvas::image() {
     const unsigned char* row = data + static_cast<std::ptrdiff_t>(y) * stride;
     std::uint8_t* out = img.rgb.data() + 3 * static_cast<std::size_t>(y) * width_;
     for (int x = 0; x < width_; ++x) {
-      std::uint32_t px;
+      std::uint32_t px = 0;
       std::memcpy(&px, row + 4 * static_cast<std::ptrdiff_t>(x), 4);  // native-endian 0x00RRGGBB
       out[3 * static_cast<std::ptrdiff_t>(x)] = static_cast<std::uint8_t>((px >> 16) & 0xFF);
       out[3 * x + 1] = static_cast<std::uint8_t>((px >> 8) & 0xFF);

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <map>
 #include <set>
+#include <utility>
 
 #include "dplan/core/error.hpp"
 #include "dplan/geometry/box.hpp"
@@ -75,15 +76,15 @@ scenario::VehicleParameters vehicle_of(const VehicleTypeInfo& t) {
 }  // namespace
 
 Cutter::Cutter(const NetworkSpec& network, int run, const RoadNetwork& net, const WorldMap& map,
-               const Recording& rec, const std::vector<VehicleTypeInfo>& types,
-               const CutConfig& cut, const TagRules& rules)
+               const Recording& rec, const std::vector<VehicleTypeInfo>& types, CutConfig cut,
+               const TagRules& rules)
     : network_(network),
       run_(run),
       net_(net),
       map_(map),
       rec_(rec),
       types_(types),
-      cut_(cut),
+      cut_(std::move(cut)),
       rules_(rules),
       alive_(static_cast<std::size_t>(rec.steps)) {
   for (std::size_t i = 0; i < rec.objects.size(); ++i) {
@@ -465,7 +466,7 @@ bool Cutter::build(const Window& w, const std::string& split, scenario::Scenario
       "sumo: network {} ({}), run {}, ego {} ({}, {:.2f} x {:.2f} m), recording steps {}..{}",
       network_.name, network_.generated() ? "generated" : network_.example_path, run_, ego.sumo_id,
       type.id, type.length_m, type.width_m, w.first, w.last));
-  sc.notes.push_back(
+  sc.notes.emplace_back(
       "poses: the box centre on the path of SUMO's front (half a length behind it); the rear "
       "axle trails the centre like a kinematic bicycle's (heading from the rear axle to the "
       "centre); body-frame speed and acceleration from SUMO, yaw rate by central differences");
@@ -482,7 +483,7 @@ bool Cutter::build(const Window& w, const std::string& split, scenario::Scenario
   sc.notes.push_back(
       "route: the ego's SUMO route, from its edge at step 0 to " +
       fmt::format("{:.0f} m past its last position (or the trip's end)", cut_.route_beyond_m));
-  sc.notes.push_back("mission goal: the ego's last rear-axle pose");
+  sc.notes.emplace_back("mission goal: the ego's last rear-axle pose");
   sc.validate();
   return true;
 }

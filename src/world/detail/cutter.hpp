@@ -34,7 +34,7 @@ struct Window {
 class Cutter {
  public:
   Cutter(const NetworkSpec& network, int run, const RoadNetwork& net, const WorldMap& map,
-         const Recording& rec, const std::vector<VehicleTypeInfo>& types, const CutConfig& cut,
+         const Recording& rec, const std::vector<VehicleTypeInfo>& types, CutConfig cut,
          const TagRules& rules);
 
   /// Vehicles that may be the ego (kind in cut.ego_kinds, no pick-up stop, never teleported
@@ -48,11 +48,11 @@ class Cutter {
   /// of its route, so that the route extends beyond every window (first - 1 when never).
   int last_usable_step(int object) const;
 
-  /// Builds the scenario of a window. Returns false (and leaves `out` unspecified) when objects
+  /// Builds the scenario of a window. Returns false (and leaves `sc` unspecified) when objects
   /// overlap at the planning start, the ego makes a U-turn (a SUMO turnaround) or slides
   /// sideways (kFlagSlide) in it, steers beyond cut.max_steering_rad, or its box leaves the
   /// drivable area by more than cut.max_off_road_m.
-  bool build(const Window& w, const std::string& split, scenario::Scenario& out) const;
+  bool build(const Window& w, const std::string& split, scenario::Scenario& sc) const;
 
   int steps(double seconds) const;
   std::string scenario_id(const Window& w) const;

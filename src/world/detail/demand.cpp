@@ -122,7 +122,7 @@ std::vector<VehicleTypeInfo> write_vehicle_types(const DemandConfig& cfg, Rng& r
   }
   {
     VehicleTypeInfo t{"pedestrian", "pedestrian", "pedestrian", 0.5, 0.6, 1.75};
-    add(t, "speedFactor=\"1.0\" speedDev=\"0.15\"");
+    add(t, R"(speedFactor="1.0" speedDev="0.15")");
   }
   xml += "</additional>\n";
   std::ofstream out(file);

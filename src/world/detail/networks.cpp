@@ -197,7 +197,7 @@ fs::path prepare_network(const NetworkSpec& spec, const std::string& sumo_home,
   gen.insert(gen.end(), {"--default.lanenumber", std::to_string(spec.lanes), "--default.speed",
                          num(spec.speed_mps), "--default-junction-type", spec.junction_type,
                          "--default.lanewidth", "3.2", "--no-turnarounds", "true"});
-  if (spec.random_lanes) gen.push_back("--random-lanenumber");
+  if (spec.random_lanes) gen.emplace_back("--random-lanenumber");
   if (spec.guess_traffic_lights) gen.insert(gen.end(), {"--tls.guess", "true"});
   if (spec.turn_lanes > 0) {
     gen.insert(gen.end(), {"--turn-lanes", std::to_string(spec.turn_lanes), "--turn-lanes.length",
@@ -211,7 +211,7 @@ fs::path prepare_network(const NetworkSpec& spec, const std::string& sumo_home,
   const fs::path nod = dir / "plain.nod.xml", edg = dir / "plain.edg.xml",
                  con = dir / "plain.con.xml", edg2 = dir / "plain.stretched.edg.xml";
   write_file(edg2, stretch_lane_changes(read_file(edg), read_nodes(read_file(nod)), 10.0));
-  const fs::path net = dir / (spec.name + ".net.xml");
+  fs::path net = dir / (spec.name + ".net.xml");
   std::vector<std::string> conv = {"netconvert", "--seed",     std::to_string(spec.net_seed),
                                    "-n",         nod.string(), "-e",
                                    edg2.string()};
@@ -226,7 +226,7 @@ fs::path prepare_network(const NetworkSpec& spec, const std::string& sumo_home,
                            "--default.junctions.radius", "9", "--junctions.internal-link-detail",
                            "8", "--tls.default-type", "static", "-o", net.string()});
   if (spec.sidewalks) conv.insert(conv.end(), {"--sidewalks.guess", "--crossings.guess"});
-  if (spec.bike_lanes) conv.push_back("--bikelanes.guess");
+  if (spec.bike_lanes) conv.emplace_back("--bikelanes.guess");
   run_tool(conv, sumo_home, dir / "netconvert.log");
   return net;
 }

@@ -47,10 +47,12 @@ std::string find_executable(const std::string& name, const std::string& sumo_hom
     }
   }
   dirs.push_back(sumo_home + "/bin");
-  dirs.push_back("/usr/bin");
+  dirs.emplace_back("/usr/bin");
   for (const auto& d : dirs) {
     if (d.empty()) continue;
-    const std::string candidate = d + "/" + name;
+    std::string candidate = d;
+    candidate += "/";
+    candidate += name;
     if (::access(candidate.c_str(), X_OK) == 0) return candidate;
   }
   return "";
@@ -67,6 +69,7 @@ void run_tool(const std::vector<std::string>& argv, const std::string& sumo_home
         "SUMO tool not found in PATH or " + sumo_home + "/bin (install Debian's 'sumo' package)");
   }
   std::vector<char*> args;
+  args.reserve(argv.size() + 1);
   for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
   args.push_back(nullptr);
   const std::string env_home = "SUMO_HOME=" + sumo_home;

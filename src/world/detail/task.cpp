@@ -163,7 +163,7 @@ TaskSummary run_task(const TaskSpec& spec) {
         merged.back().second.insert(tags.begin(), tags.end());
         continue;
       }
-      merged.push_back({key, tags});
+      merged.emplace_back(key, tags);
     }
     for (const auto& [key, tags] : merged) {
       Window w;
