@@ -13,6 +13,8 @@ namespace dplan::guidance {
 void DrivableConfig::validate() const {
   if (!(std::isfinite(omega_d) && omega_d > 0.0))
     throw ConfigError("drivable", "omega_d", "must be > 0");
+  if (!(std::isfinite(cap) && cap > 0.0 && cap <= 50.0))
+    throw ConfigError("drivable", "cap", "must be in (0, 50]");
   ego.validate("drivable");
   grid.validate();
 }
@@ -20,8 +22,9 @@ void DrivableConfig::validate() const {
 DrivableEnergy::DrivableEnergy(DrivableConfig config) : config_(config) { config_.validate(); }
 
 std::string DrivableEnergy::to_string() const {
-  return fmt::format("drivable(omega_d={} /m, grid {}x{} at {} m)", config_.omega_d,
-                     config_.grid.width, config_.grid.height, config_.grid.resolution_m);
+  return fmt::format("drivable(omega_d={} /m, cap={}, grid {}x{} at {} m)", config_.omega_d,
+                     config_.cap, config_.grid.width, config_.grid.height,
+                     config_.grid.resolution_m);
 }
 
 torch::Tensor DrivableEnergy::corner_distances(const EnergyInput& in) const {
@@ -38,7 +41,7 @@ torch::Tensor DrivableEnergy::corner_distances(const EnergyInput& in) const {
 torch::Tensor DrivableEnergy::evaluate(const EnergyInput& in) const {
   auto d = corner_distances(in).flatten(1);  // [R, T*4]
   auto outside = (d > 0).to(d.dtype());
-  auto p = psi(config_.omega_d * torch::relu(d));
+  auto p = psi_bounded(config_.omega_d * torch::relu(d), config_.cap);
   return (p * outside).sum(1) / outside.sum(1).clamp_min(1.0);
 }
 

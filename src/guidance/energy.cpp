@@ -45,6 +45,14 @@ GuidanceScene GuidanceScene::to(const torch::Device& device) const {
 
 torch::Tensor psi(const torch::Tensor& x) { return torch::expm1(x) - x; }
 
+torch::Tensor psi_bounded(const torch::Tensor& x, double cap) {
+  TORCH_CHECK(std::isfinite(cap) && cap > 0.0, "psi_bounded: cap must be finite and > 0, got ",
+              cap);
+  // Clamp first: expm1 of the raw x would overflow to inf (and its gradient to nan) far out.
+  auto inside = x.clamp_max(cap);
+  return psi(inside) + std::expm1(cap) * torch::relu(x - cap);
+}
+
 torch::Tensor acceleration_space_gradient(const torch::Tensor& ego) {
   TORCH_CHECK(ego.dim() == 3 && ego.size(-1) == 4,
               "acceleration_space_gradient: ego must be [R, T, 4], got ", ego.sizes());

@@ -79,7 +79,7 @@ std::vector<std::string> energy_keys(const std::string& name) {
   if (name == "speed") return {"v_low", "v_high"};
   if (name == "comfort") return {"j_max", "a_lat_max", "lat_weight"};
   if (name == "drivable")
-    return {"omega_d", "resolution", "ego_length", "ego_width", "ego_rear_axle_to_center"};
+    return {"omega_d", "cap", "resolution", "ego_length", "ego_width", "ego_rear_axle_to_center"};
   return {};
 }
 
@@ -204,6 +204,7 @@ std::unique_ptr<Energy> make_energy(const GuideSpec& spec) {
     if (spec.name == "drivable") {
       DrivableConfig c;
       c.omega_d = get("omega_d", c.omega_d);
+      c.cap = get("cap", c.cap);
       c.ego = ego_shape(c.ego);
       const double res = get("resolution", c.grid.resolution_m);
       if (!(res >= 0.05 && res <= 5.0))

@@ -122,6 +122,10 @@ class ComfortEnergy final : public Energy {
 /// E = mean of Psi(omega_d * d) over the corners that are outside (d > 0).
 struct DrivableConfig {
   double omega_d = 1.0;  ///< per metre
+  /// Psi(omega_d d) grows as e^d; beyond omega_d d = cap it continues linearly (psi_bounded),
+  /// so a corner 100 m off the road pulls with the slope it has at cap / omega_d metres
+  /// (e^3 - 1 = 19 by default) instead of e^100, which moved plans by kilometres.
+  double cap = 3.0;
   EgoShape ego;
   SdfGrid grid;  ///< where the field is computed (ego frame), see drivable_sdf.hpp
 

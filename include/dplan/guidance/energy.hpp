@@ -58,6 +58,11 @@ struct EnergyInput {
 /// an energy is exactly 0 where its constraint holds (the gradient is the paper's).
 torch::Tensor psi(const torch::Tensor& x);
 
+/// Psi(x) up to x = cap, its tangent beyond: Psi(cap) + (e^cap - 1) (x - cap). Continuous with
+/// a continuous slope, and the slope never exceeds e^cap - 1, so that a point far outside its
+/// constraint (a plan 100 m off the road) is pulled back at a bounded rate instead of e^100.
+torch::Tensor psi_bounded(const torch::Tensor& x, double cap);
+
 /// The plan [R, T, 4] unchanged in value, with the gradient g of (x, y) that flows back
 /// through it replaced by P g, P = M M^T / (M M^T)_TT, M = L L (L: the lower-triangular ones;
 /// p = M a for accelerations a): the gradient with respect to the plan's accelerations, mapped

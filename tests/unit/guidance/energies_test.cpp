@@ -75,6 +75,26 @@ TEST(Psi, IsZeroWithZeroSlopeAtZeroAndConvex) {
   EXPECT_NEAR(p[3].item<double>(), std::exp(2.0) - 3.0, 1e-12);
 }
 
+TEST(Psi, BoundedIsPsiUpToTheCapAndItsTangentBeyond) {
+  const double cap = 3.0;
+  auto x = torch::tensor({0.0, 1.0, 2.999, 3.0, 4.0, 1000.0}, kDouble).requires_grad_(true);
+  auto p = psi_bounded(x, cap);
+  auto g = torch::autograd::grad({p.sum()}, {x})[0];
+  for (int i = 0; i < 4; ++i) {
+    const double xi = x[i].item<double>();
+    EXPECT_NEAR(p[i].item<double>(), std::expm1(xi) - xi, 1e-12) << xi;
+  }
+  const double at_cap = std::expm1(cap) - cap, slope = std::expm1(cap);
+  EXPECT_NEAR(p[4].item<double>(), at_cap + slope, 1e-9);
+  EXPECT_NEAR(p[5].item<double>(), at_cap + slope * 997.0, 1e-6);
+  // The slope is continuous at the cap and constant beyond; nothing overflows far out.
+  EXPECT_NEAR(g[2].item<double>(), slope, 1e-2);
+  EXPECT_NEAR(g[4].item<double>(), slope, 1e-12);
+  EXPECT_NEAR(g[5].item<double>(), slope, 1e-12);
+  EXPECT_TRUE(torch::isfinite(p).all().item<bool>());
+  EXPECT_THROW(psi_bounded(x, 0.0), c10::Error);
+}
+
 TEST(Boxes, SignedDistanceOfAxisAlignedBoxesIsTheGapOrMinusTheDepth) {
   auto one = torch::ones({1}, kDouble);
   auto u = torch::tensor({{1.0, 0.0}}, kDouble);
@@ -246,6 +266,33 @@ TEST(ComfortEnergy, GradientMatchesFiniteDifferences) {
   EXPECT_LT(gradient_error(e, in), 1e-6);
 }
 
+TEST(DrivableEnergy, FarOffTheRoadTheGradientIsBoundedAndMatchesFiniteDifferences) {
+  DrivableConfig cfg;
+  cfg.grid = small_grid();
+  cfg.ego = {4.0, 2.0, 0.0};
+  auto ys = torch::arange(cfg.grid.height, kDouble) * cfg.grid.resolution_m + cfg.grid.y_min_m;
+  GuidanceScene scene;
+  scene.grid = cfg.grid;
+  // d = 40 (y - 3): a corner at y = 3.5 is 20 m out; e^20 would be the unbounded slope.
+  scene.sdf = (40.0 * (ys - 3.0)).view({1, -1, 1}).expand({1, cfg.grid.height, cfg.grid.width}).clone();
+  auto ego = straight_plan(0.0).clone();
+  ego.select(-1, 1).fill_(2.5);
+  auto gen = torch::make_generator<at::CPUGeneratorImpl>(4);
+  ego.slice(-1, 0, 2) += 0.01 * torch::randn({1, 80, 2}, gen, kDouble);
+  DrivableEnergy e(cfg);
+  EnergyInput in{ego, {}, &scene, 0.0};
+  const double expected = std::expm1(3.0) - 3.0 + std::expm1(3.0) * (20.0 - 3.0);
+  EXPECT_NEAR(e(in).item<double>(), expected, 2.0);  // the noise moves corners by ~0.4 m of d
+  EXPECT_LT(gradient_error(e, in), 1e-6);
+  auto x = ego.clone().requires_grad_(true);
+  in.ego = x;
+  auto g = torch::autograd::grad({e(in).sum()}, {x})[0];
+  // Per point: 2 outside corners of 160, each pulling with slope (e^3 - 1) * 40 / m.
+  EXPECT_LT(g.abs().max().item<double>(), 2.0 * std::expm1(3.0) * 40.0 / 160.0 + 1e-9);
+  cfg.cap = 0.0;
+  EXPECT_THROW(DrivableEnergy{cfg}, ConfigError);
+}
+
 // ---------------------------------------------------------------------------------------------
 
 SdfGrid small_grid() {
@@ -352,6 +399,33 @@ TEST(DrivableEnergy, GradientMatchesFiniteDifferences) {
   EnergyInput in{ego, {}, &scene, 0.0};
   ASSERT_GT(e(in).item<double>(), 0.0);
   EXPECT_LT(gradient_error(e, in), 1e-6);
+}
+
+TEST(DrivableEnergy, FarOffTheRoadTheGradientIsBoundedAndMatchesFiniteDifferences) {
+  DrivableConfig cfg;
+  cfg.grid = small_grid();
+  cfg.ego = {4.0, 2.0, 0.0};
+  auto ys = torch::arange(cfg.grid.height, kDouble) * cfg.grid.resolution_m + cfg.grid.y_min_m;
+  GuidanceScene scene;
+  scene.grid = cfg.grid;
+  // d = 40 (y - 3): a corner at y = 3.5 is 20 m out; e^20 would be the unbounded slope.
+  scene.sdf = (40.0 * (ys - 3.0)).view({1, -1, 1}).expand({1, cfg.grid.height, cfg.grid.width}).clone();
+  auto ego = straight_plan(0.0).clone();
+  ego.select(-1, 1).fill_(2.5);
+  auto gen = torch::make_generator<at::CPUGeneratorImpl>(4);
+  ego.slice(-1, 0, 2) += 0.01 * torch::randn({1, 80, 2}, gen, kDouble);
+  DrivableEnergy e(cfg);
+  EnergyInput in{ego, {}, &scene, 0.0};
+  const double expected = std::expm1(3.0) - 3.0 + std::expm1(3.0) * (20.0 - 3.0);
+  EXPECT_NEAR(e(in).item<double>(), expected, 2.0);  // the noise moves corners by ~0.4 m of d
+  EXPECT_LT(gradient_error(e, in), 1e-6);
+  auto x = ego.clone().requires_grad_(true);
+  in.ego = x;
+  auto g = torch::autograd::grad({e(in).sum()}, {x})[0];
+  // Per point: 2 outside corners of 160, each pulling with slope (e^3 - 1) * 40 / m.
+  EXPECT_LT(g.abs().max().item<double>(), 2.0 * std::expm1(3.0) * 40.0 / 160.0 + 1e-9);
+  cfg.cap = 0.0;
+  EXPECT_THROW(DrivableEnergy{cfg}, ConfigError);
 }
 
 // ---------------------------------------------------------------------------------------------

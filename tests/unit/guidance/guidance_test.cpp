@@ -52,6 +52,8 @@ TEST(GuideSpec, ParsesNamesWeightsParametersWindowsAndModes) {
   EXPECT_DOUBLE_EQ(*o.t_max, 0.1);
   EXPECT_EQ(*o.mode, GuidanceMode::kStraightThrough);
   EXPECT_EQ(make_energy(parse_guide_spec("collision:2,r=3"))->name(), "collision");
+  auto drivable = make_energy(parse_guide_spec("drivable,cap=5"));
+  EXPECT_NE(drivable->to_string().find("cap=5"), std::string::npos) << drivable->to_string();
 }
 
 void expect_config_error(const std::string& spec, const std::string& field,
