@@ -272,6 +272,10 @@ int run_simulate(const SimulateOptions& opt) {
                            {"mode", opt.planner_options.guide_mode}};
   }
   if (!opt.planner_options.use_speed_limits) summary["use_speed_limits"] = false;
+  if (opt.planner.rfind("diffusion", 0) == 0) {
+    summary["sampler"] = {{"temperature", opt.planner_options.temperature},
+                          {"solver_steps", opt.planner_options.solver_steps}};
+  }
   summary["mode"] = opt.mode == "reactive" ? "reactive" : "non-reactive";
   summary["store"] = opt.store;
   summary["num_scenarios"] = scores.size();
@@ -335,6 +339,14 @@ void register_simulate(CLI::App& app, Action& action) {
       ->default_val(0);
   cmd->add_option("--seed", opt->planner_options.seed, "Learned planners: noise seed")
       ->default_val(0);
+  cmd->add_option("--temperature", opt->planner_options.temperature,
+                  "Diffusion planner: x_T = temperature * noise (official 0.5)")
+      ->check(CLI::Range(0.0, 10.0))
+      ->default_val(0.5);
+  cmd->add_option("--solver-steps", opt->planner_options.solver_steps,
+                  "Diffusion planner: DPM-Solver++ steps (official 10)")
+      ->check(CLI::Range(1, 100))
+      ->default_val(10);
   cmd->add_option("--guide", opt->planner_options.guide,
                   "Diffusion planner: a guidance energy NAME[:WEIGHT][,KEY=VALUE...], repeatable "
                   "(collision, collision-official, speed, comfort, drivable; docs/guidance.md)")

@@ -44,6 +44,8 @@ std::unique_ptr<sim::Planner> make_planner(const std::string& name, const Planne
     cfg.threads = options.threads;
     cfg.samples = options.samples > 0 ? options.samples : default_samples;
     cfg.seed = options.seed;
+    cfg.temperature = options.temperature;
+    cfg.solver_steps = options.solver_steps;
     cfg.guide = options.guide;
     cfg.guide_scale = options.guide_scale;
     cfg.guide_mode = options.guide_mode;

@@ -19,6 +19,8 @@ struct PlannerOptions {
   int threads = 1;
   std::int64_t samples = 0;  ///< learned planners: samples per plan (0: the planner's default)
   std::uint64_t seed = 0;    ///< learned planners: noise seed (per scenario)
+  double temperature = 0.5;  ///< diffusion planner: x_T = temperature * N(0, I)
+  std::int64_t solver_steps = 10;  ///< diffusion planner: DPM-Solver++ steps
   /// Diffusion planner: guidance specs (`--guide`), their scale and mode (docs/guidance.md).
   std::vector<std::string> guide;
   double guide_scale = 1.0;
