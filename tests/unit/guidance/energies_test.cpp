@@ -1,15 +1,17 @@
 // The guidance energies: closed-form values, zero energy and zero gradient where a constraint
 // holds, and autograd gradients against central finite differences in double precision.
+#include "dplan/guidance/energies.hpp"
+
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
 #include <algorithm>
-#include <cmath>
 #include <array>
+#include <cmath>
 #include <functional>
 
+#include "dplan/core/error.hpp"
 #include "dplan/guidance/drivable_sdf.hpp"
-#include "dplan/guidance/energies.hpp"
 #include "guidance/detail/boxes.hpp"
 
 namespace dplan::guidance {
@@ -39,7 +41,8 @@ torch::Tensor standing(const std::vector<std::array<double, 3>>& poses, std::int
 
 GuidanceScene scene_with(std::int64_t n, double length = 4.0, double width = 2.0) {
   GuidanceScene s;
-  s.neighbor_size = torch::tensor({length, width}, kDouble).view({1, 1, 2}).expand({1, n, 2}).clone();
+  s.neighbor_size =
+      torch::tensor({length, width}, kDouble).view({1, 1, 2}).expand({1, n, 2}).clone();
   s.neighbor_valid = torch::ones({1, n}, torch::kBool);
   return s;
 }
@@ -88,7 +91,7 @@ TEST(Psi, BoundedIsPsiUpToTheCapAndItsTangentBeyond) {
   EXPECT_NEAR(p[4].item<double>(), at_cap + slope, 1e-9);
   EXPECT_NEAR(p[5].item<double>(), at_cap + slope * 997.0, 1e-6);
   // The slope is continuous at the cap and constant beyond; nothing overflows far out.
-  EXPECT_NEAR(g[2].item<double>(), slope, 1e-2);
+  EXPECT_NEAR(g[2].item<double>(), slope, 0.03);  // 1e-3 below the cap: e^3 * 1e-3 less
   EXPECT_NEAR(g[4].item<double>(), slope, 1e-12);
   EXPECT_NEAR(g[5].item<double>(), slope, 1e-12);
   EXPECT_TRUE(torch::isfinite(p).all().item<bool>());
@@ -109,8 +112,8 @@ TEST(Boxes, SignedDistanceOfAxisAlignedBoxesIsTheGapOrMinusTheDepth) {
   auto d = detail::box_corners(torch::tensor({{1.0, 1.75}}, kDouble), u, 4 * one, 2 * one);
   EXPECT_NEAR(detail::box_signed_distance(a, d).item<double>(), -0.25, 1e-12);
   // Rotated by 90 degrees: a 4 x 2 box across the x axis at x = 5 spans x in [4, 6].
-  auto r = detail::box_corners(torch::tensor({{5.0, 0.0}}, kDouble), torch::tensor({{0.0, 1.0}}, kDouble),
-                               4 * one, 2 * one);
+  auto r = detail::box_corners(torch::tensor({{5.0, 0.0}}, kDouble),
+                               torch::tensor({{0.0, 1.0}}, kDouble), 4 * one, 2 * one);
   EXPECT_NEAR(detail::box_signed_distance(a, r).item<double>(), 2.0, 1e-12);
 }
 
@@ -157,8 +160,10 @@ TEST(CollisionEnergy, GradientMatchesFiniteDifferences) {
   auto h = 0.02 * k;
   auto ego = torch::stack({8.0 * k, 0.3 * k * k, torch::cos(h), torch::sin(h)}, -1).unsqueeze(0);
   ego = ego + 0.01 * torch::randn(ego.sizes(), gen, kDouble);
-  auto n1 = torch::stack({20.0 + 2.0 * k, 1.5 + 0.0 * k, torch::ones_like(k), torch::zeros_like(k)}, -1);
-  auto n2 = torch::stack({40.0 - 3.0 * k, 4.0 + 0.0 * k, torch::cos(0.4 + 0 * k), torch::sin(0.4 + 0 * k)}, -1);
+  auto n1 =
+      torch::stack({20.0 + 2.0 * k, 1.5 + 0.0 * k, torch::ones_like(k), torch::zeros_like(k)}, -1);
+  auto n2 = torch::stack(
+      {40.0 - 3.0 * k, 4.0 + 0.0 * k, torch::cos(0.4 + 0 * k), torch::sin(0.4 + 0 * k)}, -1);
   GuidanceScene scene = scene_with(2, 4.5, 1.9);
   EnergyInput in{ego, torch::stack({n1, n2}).unsqueeze(0), &scene, 0.0};
   ASSERT_GT(e(in).item<double>(), 0.0);
@@ -222,7 +227,8 @@ TEST(ComfortEnergy, ZeroForConstantSpeedAndConstantAcceleration) {
   // Constant acceleration 2 m/s^2 from 5 m/s: zero jerk (a quadratic is exact for order 2).
   auto k = torch::arange(1, 81, kDouble) * 0.1;
   auto s = 5.0 * k + k * k;
-  in.ego = torch::stack({s, torch::zeros_like(s), torch::ones_like(s), torch::zeros_like(s)}, -1).unsqueeze(0);
+  in.ego = torch::stack({s, torch::zeros_like(s), torch::ones_like(s), torch::zeros_like(s)}, -1)
+               .unsqueeze(0);
   const auto sig = e.signals(in.ego);
   EXPECT_LT(sig.lon_jerk.abs().max().item<double>(), 1e-6);
   EXPECT_LT(e(in).item<double>(), 1e-18);
@@ -234,7 +240,9 @@ TEST(ComfortEnergy, PenalisesOnlyTheExcessOverTheBounds) {
   // A circle at 10 m/s with radius 10 m: a_lat = 10 m/s^2 > 4.89.
   auto k = torch::arange(1, 81, kDouble) * 0.1;
   auto phi = k;  // v / R = 1 rad/s
-  auto ego = torch::stack({10.0 * torch::sin(phi), 10.0 * (1 - torch::cos(phi)), torch::cos(phi), torch::sin(phi)}, -1)
+  auto ego = torch::stack({10.0 * torch::sin(phi), 10.0 * (1 - torch::cos(phi)), torch::cos(phi),
+                           torch::sin(phi)},
+                          -1)
                  .unsqueeze(0);
   EnergyInput in{ego, {}, nullptr, 0.0};
   const auto sig = e.signals(ego);
@@ -244,9 +252,12 @@ TEST(ComfortEnergy, PenalisesOnlyTheExcessOverTheBounds) {
   cfg.lat_weight = 0.0;
   EXPECT_LT(ComfortEnergy(cfg)(in).item<double>(), 0.05 * lat_only);
   // A hard brake from 15 m/s (jerk spike) costs jerk, not lateral acceleration.
-  auto v = torch::where(k < 3.0, torch::full_like(k, 15.0), torch::clamp_min(15.0 - 8.0 * (k - 3.0), 0.0));
+  auto v = torch::where(k < 3.0, torch::full_like(k, 15.0),
+                        torch::clamp_min(15.0 - 8.0 * (k - 3.0), 0.0));
   auto x = torch::cumsum(v * 0.1, 0);
-  auto brake = torch::stack({x, torch::zeros_like(x), torch::ones_like(x), torch::zeros_like(x)}, -1).unsqueeze(0);
+  auto brake =
+      torch::stack({x, torch::zeros_like(x), torch::ones_like(x), torch::zeros_like(x)}, -1)
+          .unsqueeze(0);
   in.ego = brake;
   EXPECT_GT(ComfortEnergy(cfg)(in).item<double>(), 0.1);
 }
@@ -258,39 +269,14 @@ TEST(ComfortEnergy, GradientMatchesFiniteDifferences) {
   ComfortEnergy e(cfg);
   auto gen = torch::make_generator<at::CPUGeneratorImpl>(7);
   auto k = torch::arange(1, 81, kDouble) * 0.1;
-  auto ego = torch::stack({10 * k + 0.5 * torch::sin(3 * k), 0.2 * k * k, torch::cos(0.4 * k), torch::sin(0.4 * k)}, -1)
+  auto ego = torch::stack({10 * k + 0.5 * torch::sin(3 * k), 0.2 * k * k, torch::cos(0.4 * k),
+                           torch::sin(0.4 * k)},
+                          -1)
                  .unsqueeze(0) +
              0.02 * torch::randn({1, 80, 4}, gen, kDouble);
   EnergyInput in{ego, {}, nullptr, 0.0};
   ASSERT_GT(e(in).item<double>(), 0.0);
   EXPECT_LT(gradient_error(e, in), 1e-6);
-}
-
-TEST(DrivableEnergy, FarOffTheRoadTheGradientIsBoundedAndMatchesFiniteDifferences) {
-  DrivableConfig cfg;
-  cfg.grid = small_grid();
-  cfg.ego = {4.0, 2.0, 0.0};
-  auto ys = torch::arange(cfg.grid.height, kDouble) * cfg.grid.resolution_m + cfg.grid.y_min_m;
-  GuidanceScene scene;
-  scene.grid = cfg.grid;
-  // d = 40 (y - 3): a corner at y = 3.5 is 20 m out; e^20 would be the unbounded slope.
-  scene.sdf = (40.0 * (ys - 3.0)).view({1, -1, 1}).expand({1, cfg.grid.height, cfg.grid.width}).clone();
-  auto ego = straight_plan(0.0).clone();
-  ego.select(-1, 1).fill_(2.5);
-  auto gen = torch::make_generator<at::CPUGeneratorImpl>(4);
-  ego.slice(-1, 0, 2) += 0.01 * torch::randn({1, 80, 2}, gen, kDouble);
-  DrivableEnergy e(cfg);
-  EnergyInput in{ego, {}, &scene, 0.0};
-  const double expected = std::expm1(3.0) - 3.0 + std::expm1(3.0) * (20.0 - 3.0);
-  EXPECT_NEAR(e(in).item<double>(), expected, 2.0);  // the noise moves corners by ~0.4 m of d
-  EXPECT_LT(gradient_error(e, in), 1e-6);
-  auto x = ego.clone().requires_grad_(true);
-  in.ego = x;
-  auto g = torch::autograd::grad({e(in).sum()}, {x})[0];
-  // Per point: 2 outside corners of 160, each pulling with slope (e^3 - 1) * 40 / m.
-  EXPECT_LT(g.abs().max().item<double>(), 2.0 * std::expm1(3.0) * 40.0 / 160.0 + 1e-9);
-  cfg.cap = 0.0;
-  EXPECT_THROW(DrivableEnergy{cfg}, ConfigError);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -409,7 +395,8 @@ TEST(DrivableEnergy, FarOffTheRoadTheGradientIsBoundedAndMatchesFiniteDifference
   GuidanceScene scene;
   scene.grid = cfg.grid;
   // d = 40 (y - 3): a corner at y = 3.5 is 20 m out; e^20 would be the unbounded slope.
-  scene.sdf = (40.0 * (ys - 3.0)).view({1, -1, 1}).expand({1, cfg.grid.height, cfg.grid.width}).clone();
+  scene.sdf =
+      (40.0 * (ys - 3.0)).view({1, -1, 1}).expand({1, cfg.grid.height, cfg.grid.width}).clone();
   auto ego = straight_plan(0.0).clone();
   ego.select(-1, 1).fill_(2.5);
   auto gen = torch::make_generator<at::CPUGeneratorImpl>(4);
@@ -425,7 +412,7 @@ TEST(DrivableEnergy, FarOffTheRoadTheGradientIsBoundedAndMatchesFiniteDifference
   // Per point: 2 outside corners of 160, each pulling with slope (e^3 - 1) * 40 / m.
   EXPECT_LT(g.abs().max().item<double>(), 2.0 * std::expm1(3.0) * 40.0 / 160.0 + 1e-9);
   cfg.cap = 0.0;
-  EXPECT_THROW(DrivableEnergy{cfg}, ConfigError);
+  EXPECT_THROW(DrivableEnergy{cfg}, dplan::ConfigError);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -452,12 +439,15 @@ TEST(OfficialCollisionEnergy, LateralOnlySmoothedGradientAndItsSurrogate) {
   auto ego = straight_plan(10.0, 0.2);
   auto p = ego[0][29];
   const double h = 0.2;
-  EnergyInput in{ego, standing({{{p[0].item<double>() - 3.0 * std::sin(h), p[1].item<double>() + 3.0 * std::cos(h), h}}}),
+  EnergyInput in{ego,
+                 standing({{{p[0].item<double>() - 3.0 * std::sin(h),
+                             p[1].item<double>() + 3.0 * std::cos(h), h}}}),
                  &scene, 0.0};
   ASSERT_LT(e.reward(in).item<double>(), -1.0);
   auto g = e.smoothed_gradient(in);  // [1, 81, 2]
   // No longitudinal component at any step.
-  auto head = torch::stack({torch::full({81}, std::cos(h), kDouble), torch::full({81}, std::sin(h), kDouble)}, -1);
+  auto head = torch::stack(
+      {torch::full({81}, std::cos(h), kDouble), torch::full({81}, std::sin(h), kDouble)}, -1);
   EXPECT_LT((g[0] * head).sum(-1).abs().max().item<double>(), 1e-12);
   // The reward rises moving right (away from the neighbour): g points to the right.
   auto right = torch::tensor({std::sin(h), -std::cos(h)}, kDouble);
