@@ -4,8 +4,11 @@
 #include <fmt/ranges.h>
 #include <torch/torch.h>
 
+#include <algorithm>
+#include <charconv>
 #include <nlohmann/json.hpp>
 #include <set>
+#include <utility>
 #include <vector>
 
 #include "dplan/io/npz.hpp"
@@ -69,9 +72,77 @@ StateDict collect(const io::NpzArchive& archive, const std::string& prefix,
   return out;
 }
 
+// 1 + the largest N of the keys `prefix`N.* (0 when there is none).
+std::int64_t block_count(const StateDict& weights, const std::string& prefix) {
+  std::int64_t n = 0;
+  for (const auto& [key, value] : weights) {
+    if (!starts_with(key, prefix)) continue;
+    std::int64_t i = -1;
+    const char* first = key.data() + prefix.size();
+    const auto [end, ec] = std::from_chars(first, key.data() + key.size(), i);
+    if (ec == std::errc() && end != first && i >= 0 && i < (std::int64_t{1} << 40)) {
+      n = std::max(n, i + 1);
+    }
+  }
+  return n;
+}
+
+// A config is refused before a scratch model of it is built when it asks for more than the
+// weights can hold: a damaged header could otherwise make the reader allocate a model of any
+// size (hidden_dim 10^6 is terabytes). The depths may not exceed the blocks the weights have,
+// and no size that shapes a weight may exceed the largest weight dimension in the file. A
+// config that passes describes a model at most a small multiple of the file's size; the exact
+// key and shape check follows.
+void check_config_fits(const ModelConfig& c, const StateDict& weights, const std::string& origin,
+                       const std::string& prefix) {
+  if (weights.empty()) {
+    throw CheckpointError(origin, prefix,
+                          prefix.empty() ? "no weights" : "no weights (no " + prefix + "* arrays)");
+  }
+  auto refuse = [&](const char* field, std::int64_t value, const std::string& reason) {
+    throw CheckpointError(origin, std::string("model_config.") + field,
+                          fmt::format("{} is more than the weights hold ({})", value, reason));
+  };
+  const std::int64_t encoder_blocks = block_count(weights, "encoder.encoder.fusion.blocks.");
+  const std::int64_t decoder_blocks = block_count(weights, "decoder.decoder.dit.blocks.");
+  if (c.encoder_depth > encoder_blocks)
+    refuse("encoder_depth", c.encoder_depth, fmt::format("{} fusion blocks", encoder_blocks));
+  if (c.decoder_depth > decoder_blocks)
+    refuse("decoder_depth", c.decoder_depth, fmt::format("{} DiT blocks", decoder_blocks));
+  std::int64_t widest = 0;
+  for (const auto& [key, value] : weights) {
+    for (const auto d : value.sizes()) widest = std::max(widest, d);
+  }
+  const std::string why = fmt::format("no weight dimension exceeds {}", widest);
+  const std::pair<const char*, double> sizes[] = {
+      {"hidden_dim", static_cast<double>(c.hidden_dim)},
+      {"mlp_ratio", static_cast<double>(c.hidden_dim) * c.mlp_ratio},
+      {"mixer_tokens_dim", static_cast<double>(c.mixer_tokens_dim)},
+      {"mixer_channels_dim", static_cast<double>(c.mixer_channels_dim)},
+      {"route_tokens_dim", static_cast<double>(c.route_tokens_dim)},
+      {"route_channels_dim", static_cast<double>(c.route_channels_dim)},
+      {"preproj_hidden_dim", static_cast<double>(c.preproj_hidden_dim)},
+      {"frequency_embedding_size", static_cast<double>(c.frequency_embedding_size)},
+      {"time_len", static_cast<double>(c.time_len)},
+      {"lane_len", static_cast<double>(c.lane_len)},
+      {"static_objects_state_dim", static_cast<double>(c.static_objects_state_dim)},
+      // Products that are one weight dimension: the route tokens, the flattened future.
+      {"route_len", static_cast<double>(c.route_num) * static_cast<double>(c.route_len)},
+      {"future_len", 4.0 * (static_cast<double>(c.future_len) + 1.0)},
+  };
+  for (const auto& [field, size] : sizes) {
+    // Written so that a NaN is refused too.
+    if (!(size <= static_cast<double>(widest))) {
+      throw CheckpointError(origin, std::string("model_config.") + field,
+                            fmt::format("{} is more than the weights hold ({})", size, why));
+    }
+  }
+}
+
 // Validates `weights` against a model of `config` (by loading them into a scratch model).
 void check_weights(const ModelConfig& config, const StateDict& weights, const std::string& origin,
                    const std::string& prefix) {
+  check_config_fits(config, weights, origin, prefix);
   DiffusionPlanner scratch(config);
   StateDict renamed;
   for (const auto& [k, v] : weights) renamed[k] = v;
@@ -140,9 +211,9 @@ OfficialWeights parse_official(const io::NpzArchive& archive, const std::string&
     (starts_with(name, "module.") ? prefixed : plain) += 1;
   }
   if (prefixed > 0 && plain > 0) {
-    throw CheckpointError(origin, "module.",
-                          fmt::format("{} keys carry the DDP 'module.' prefix and {} do not",
-                                      prefixed, plain));
+    throw CheckpointError(
+        origin, "module.",
+        fmt::format("{} keys carry the DDP 'module.' prefix and {} do not", prefixed, plain));
   }
   for (const auto& [name, array] : archive) {
     if (name == kArgsKey) {

@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <cmath>
 #include <nlohmann/json.hpp>
 
 #include "dplan/core/error.hpp"
@@ -93,13 +94,15 @@ void ModelConfig::validate() const {
     if (v <= 0) fail(key, fmt::format("must be positive, got {}", v));
   });
   if (hidden_dim % num_heads != 0)
-    fail("num_heads", fmt::format("hidden_dim {} is not divisible by num_heads {}", hidden_dim,
-                                  num_heads));
-  if (encoder_drop_path_rate < 0 || encoder_drop_path_rate >= 1)
+    fail("num_heads",
+         fmt::format("hidden_dim {} is not divisible by num_heads {}", hidden_dim, num_heads));
+  // Written so that NaN fails too.
+  if (!(encoder_drop_path_rate >= 0 && encoder_drop_path_rate < 1))
     fail("encoder_drop_path_rate", "must be in [0, 1)");
-  if (decoder_drop_path_rate < 0 || decoder_drop_path_rate >= 1)
+  if (!(decoder_drop_path_rate >= 0 && decoder_drop_path_rate < 1))
     fail("decoder_drop_path_rate", "must be in [0, 1)");
-  if (mlp_ratio <= 0) fail("mlp_ratio", "must be positive");
+  if (!(std::isfinite(mlp_ratio) && mlp_ratio > 0))
+    fail("mlp_ratio", "must be finite and positive");
   if (frequency_embedding_size % 2 != 0) fail("frequency_embedding_size", "must be even");
   if (agent_state_dim != 11)
     fail("agent_state_dim", "the neighbour encoder reads 8 features + a 3-way type: must be 11");
@@ -107,15 +110,15 @@ void ModelConfig::validate() const {
     fail("lane_state_dim", "lanes carry 8 geometry features + a 4-way traffic light: must be 12");
   if (static_objects_state_dim < 7)
     fail("static_objects_state_dim", "needs at least x, y, cos, sin, w, l + a type");
-  if (predicted_neighbor_num > agent_num)
-    fail("predicted_neighbor_num", "cannot exceed agent_num");
+  if (predicted_neighbor_num > agent_num) fail("predicted_neighbor_num", "cannot exceed agent_num");
   if (lane_len < 1) fail("lane_len", "must be positive");
 }
 
 std::string ModelConfig::to_string() const {
   std::string out = fmt::format("ModelConfig '{}':", name);
   ModelConfig copy = *this;
-  for_each_int(copy, [&](const char* key, std::int64_t v) { out += fmt::format(" {}={}", key, v); });
+  for_each_int(copy,
+               [&](const char* key, std::int64_t v) { out += fmt::format(" {}={}", key, v); });
   for_each_double(copy, [&](const char* key, double v) { out += fmt::format(" {}={}", key, v); });
   return out;
 }
@@ -143,8 +146,7 @@ ModelConfig ModelConfig::from_json(const std::string& json, const std::string& o
   if (j.contains("name") && j["name"].is_string()) c.name = j["name"].get<std::string>();
   for_each_int(c, [&](const char* key, std::int64_t& v) {
     if (!j.contains(key)) return;
-    if (!j[key].is_number_integer())
-      throw ConfigError(origin, key, "expected an integer");
+    if (!j[key].is_number_integer()) throw ConfigError(origin, key, "expected an integer");
     v = j[key].get<std::int64_t>();
   });
   for_each_double(c, [&](const char* key, double& v) {

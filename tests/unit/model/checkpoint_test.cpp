@@ -10,6 +10,7 @@
 #include <cctype>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <random>
 
 #include "dplan/io/npz.hpp"
@@ -299,6 +300,21 @@ TEST(Checkpoint, HeaderProblemsNameTheField) {
   expect_checkpoint_error(write(header(1, "{\"hidden_dim\": -3}", norm_json), "cfg.dpt"),
                           "model_config.hidden_dim");
   expect_checkpoint_error(write(header(1, cfg_json, "{\"ego\": 1}"), "norm.dpt"), "normalization");
+  // A config that asks for a bigger model than the weights hold is refused before a model of it
+  // is built (hidden_dim 2^20 would be terabytes).
+  auto bigger = [&](const std::function<void(ModelConfig&)>& change, const std::string& field) {
+    ModelConfig c = cfg;
+    change(c);
+    const std::string what = expect_checkpoint_error(
+        write(header(1, c.to_json(), norm_json), "big.dpt"), "model_config." + field);
+    EXPECT_NE(what.find("more than the weights hold"), std::string::npos) << what;
+  };
+  bigger([](ModelConfig& c) { c.hidden_dim = 1 << 20; }, "hidden_dim");
+  bigger([](ModelConfig& c) { c.encoder_depth = 1000; }, "encoder_depth");
+  bigger([](ModelConfig& c) { c.decoder_depth = 1000; }, "decoder_depth");
+  bigger([](ModelConfig& c) { c.mlp_ratio = 1e300; }, "mlp_ratio");
+  bigger([](ModelConfig& c) { c.route_len = 1 << 20; }, "route_len");
+  bigger([](ModelConfig& c) { c.future_len = 1 << 20; }, "future_len");
   expect_checkpoint_error(write("{not json", "json.dpt"), "__dplan_checkpoint__");
   expect_checkpoint_error(write(header(1, cfg_json, norm_json), "empty.dpt", false), "weights/");
   // An official .npz is not a checkpoint.
