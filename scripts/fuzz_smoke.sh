@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # fuzz_smoke.sh [SECONDS]: configures (scripts/fuzz_configure.sh) and builds the libFuzzer
-# targets (build/fuzz, clang, no libtorch modules), seeds them (tests/fuzz/make_corpus.sh) and
-# runs each for SECONDS (default 20) on its seeds. Exits non-zero on the first crash, leak,
+# targets (build/fuzz, clang; libtorch only for the checkpoint target), seeds them
+# (tests/fuzz/make_corpus.sh) and runs each for SECONDS (default 20) on its seeds. Exits non-zero on the first crash, leak,
 # timeout or sanitizer report; the input is left as build/fuzz/fuzz/artifacts/<target>/crash-*.
 # The mutation seed is fixed (DPLAN_FUZZ_SEED, default 1) so that CI runs the same inputs.
 # See tests/fuzz/README.md.
@@ -18,7 +18,10 @@ nice -n 10 ninja -C "$build" -j "$jobs" dplan_fuzz
 corpus="$build/fuzz/corpus"
 "$repo/tests/fuzz/make_corpus.sh" "$build" "$corpus"
 
-for t in womd_json scenarionet_json nuplan_db nuplan_map nuplan_sql npz npy codec store store_sql config; do
+targets=(womd_json scenarionet_json nuplan_db nuplan_map nuplan_sql npz npy codec store store_sql config)
+# The checkpoint reader's target is built when the fuzz build has libtorch's model module.
+if [[ -x "$build/fuzz/checkpoint_fuzz" ]]; then targets+=(checkpoint); fi
+for t in "${targets[@]}"; do
   artifacts="$build/fuzz/artifacts/$t"
   rm -rf "$artifacts"
   mkdir -p "$artifacts" "$build/fuzz/smoke/$t"

@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # sanitize.sh [FUZZ_SECONDS]: the sanitizer job of CI (.ci/run runs it after scripts/test.sh).
 # One clang build, build/fuzz, compiles the modules that need no libtorch (geometry, scenario,
-# store, importers, .npz, sim, metrics, the baseline planners, PDM-Closed) with AddressSanitizer,
-# UndefinedBehaviorSanitizer and libFuzzer's coverage; then
+# store, importers, .npz, sim, metrics, the baseline planners, PDM-Closed) and the network with
+# its checkpoint reader (model, diffusion) with AddressSanitizer, UndefinedBehaviorSanitizer and
+# libFuzzer's coverage; then
 #   1. their unit tests run there (ctest), any sanitizer report failing the test;
 #   2. every fuzz target runs FUZZ_SECONDS (default 10) on its seeds (scripts/fuzz_smoke.sh).
-# The libtorch modules are left out: Debian's libtorch is not built with the sanitizers.
+# Debian's libtorch itself is not instrumented (our calls into it are); the modules above the
+# network (features, training, guidance, the learned planners, viz, world) are left out.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export SUMO_HOME=/usr/share/sumo

@@ -23,6 +23,19 @@ foreach(name ${DPLAN_FUZZ_TARGETS})
   set_target_properties(${name}_fuzz PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/fuzz)
 endforeach()
 
+# The checkpoint reader needs libtorch: its target exists when the fuzz build includes the model
+# module (scripts/fuzz_configure.sh builds it with the sanitizers, linked to Debian's libtorch).
+if(TARGET dplan_model)
+  add_executable(checkpoint_fuzz checkpoint_fuzz.cpp)
+  target_link_libraries(checkpoint_fuzz PRIVATE dplan_fuzz_targets dplan_model dplan_warnings)
+  target_link_options(checkpoint_fuzz PRIVATE -fsanitize=fuzzer)
+  add_executable(dplan_fuzz_checkpoint_seeds make_checkpoint_seeds.cpp)
+  target_link_libraries(dplan_fuzz_checkpoint_seeds PRIVATE dplan_model dplan_warnings)
+  set_target_properties(checkpoint_fuzz dplan_fuzz_checkpoint_seeds PROPERTIES
+                        RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/fuzz)
+  list(APPEND DPLAN_FUZZ_EXECUTABLES checkpoint_fuzz dplan_fuzz_checkpoint_seeds)
+endif()
+
 add_executable(dplan_fuzz_seeds make_seeds.cpp)
 target_link_libraries(dplan_fuzz_seeds PRIVATE dplan_io dplan_nuplan_fixture dplan_warnings)
 set_target_properties(dplan_fuzz_seeds PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/fuzz)

@@ -56,6 +56,11 @@ cp -f "$repo/models/train_world.json" "$corpus/config/"
 
 # Two small WOMD scenes are enough scenarios for the store and payload seeds.
 "$build/fuzz/dplan_fuzz_seeds" "$corpus" "${shrunk_womd[@]:0:2}"
+# The checkpoint target exists when the build has the model module (libtorch).
+if [[ -x "$build/fuzz/dplan_fuzz_checkpoint_seeds" ]]; then
+  targets+=(checkpoint)
+  "$build/fuzz/dplan_fuzz_checkpoint_seeds" "$corpus/checkpoint"
+fi
 
 for t in "${targets[@]}"; do
   for src in "$here/seeds/$t" "$here/regressions/$t"; do
