@@ -81,7 +81,7 @@ SegmentTree segment_tree(const std::vector<std::vector<Vec2>>& lines) {
                           std::make_pair(a, b));
     }
   }
-  return SegmentTree(values.begin(), values.end());
+  return {values.begin(), values.end()};
 }
 
 // Median filter over a window of 5, so that one stray hit does not notch the lane.

@@ -80,10 +80,10 @@ std::vector<double> comfort_signal(ComfortSignal signal, const EgoSeries& ego,
   switch (signal) {
     case ComfortSignal::kLonAccel:
     case ComfortSignal::kLatAccel:
-      return filtered_acceleration(std::move(raw));
+      return filtered_acceleration(raw);
     case ComfortSignal::kMagJerk:
     case ComfortSignal::kLonJerk:
-      out = approximate_derivatives(filtered_acceleration(std::move(raw)), ego.time_us,
+      out = approximate_derivatives(filtered_acceleration(raw), ego.time_us,
                                     std::min(kJerkWindow, static_cast<int>(ego.size())), kJerkOrder,
                                     1);
       break;

@@ -105,8 +105,8 @@ torch::Tensor DiffusionPlannerImpl::forward(const ModelInputs& normalized, const
   return denoise(encode(normalized), normalized, x_t, t);
 }
 
-void DiffusionPlannerImpl::set_dropout_generator(c10::optional<at::Generator> generator) {
-  model::set_dropout_generator(*this, std::move(generator));
+void DiffusionPlannerImpl::set_dropout_generator(const c10::optional<at::Generator>& generator) {
+  model::set_dropout_generator(*this, generator);
 }
 
 std::int64_t DiffusionPlannerImpl::parameter_count() const {

@@ -8,8 +8,6 @@
 
 namespace dplan::scenario {
 
-using geometry::Vec2;
-
 namespace {
 
 struct Candidate {

@@ -56,7 +56,7 @@ class DiffusionPlannerImpl : public torch::nn::Module {
                         const torch::Tensor& x_t, const torch::Tensor& t);
 
   /// Dropout / DropPath randomness for train() mode (nullopt: the default generator).
-  void set_dropout_generator(c10::optional<at::Generator> generator);
+  void set_dropout_generator(const c10::optional<at::Generator>& generator);
   std::int64_t parameter_count() const;
 
  private:

@@ -34,7 +34,7 @@ BBox bounds_of(const std::vector<Vec2>& pts) {
     x1 = std::max(x1, p.x);
     y1 = std::max(y1, p.y);
   }
-  return BBox(BPoint(x0, y0), BPoint(x1, y1));
+  return {BPoint(x0, y0), BPoint(x1, y1)};
 }
 
 Polygon band(const std::vector<Vec2>& center, double width) {
