@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <charconv>
+#include <cmath>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <utility>
@@ -116,7 +117,8 @@ void check_config_fits(const ModelConfig& c, const StateDict& weights, const std
   const std::string why = fmt::format("no weight dimension exceeds {}", widest);
   const std::pair<const char*, double> sizes[] = {
       {"hidden_dim", static_cast<double>(c.hidden_dim)},
-      {"mlp_ratio", static_cast<double>(c.hidden_dim) * c.mlp_ratio},
+      {"mlp_ratio",
+       std::floor(static_cast<double>(c.hidden_dim) * c.mlp_ratio)},  // mlp_hidden_dim()
       {"mixer_tokens_dim", static_cast<double>(c.mixer_tokens_dim)},
       {"mixer_channels_dim", static_cast<double>(c.mixer_channels_dim)},
       {"route_tokens_dim", static_cast<double>(c.route_tokens_dim)},

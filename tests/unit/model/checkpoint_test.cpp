@@ -315,6 +315,12 @@ TEST(Checkpoint, HeaderProblemsNameTheField) {
   bigger([](ModelConfig& c) { c.mlp_ratio = 1e300; }, "mlp_ratio");
   bigger([](ModelConfig& c) { c.route_len = 1 << 20; }, "route_len");
   bigger([](ModelConfig& c) { c.future_len = 1 << 20; }, "future_len");
+  // ... but every legal config fits its own weights, a fractional MLP width included.
+  ModelConfig odd = cfg;
+  odd.mlp_ratio = 2.7;
+  DiffusionPlanner odd_model(odd);
+  save_checkpoint(Checkpoint::from_model(odd_model, Normalization::official()), dir / "odd.dpt");
+  EXPECT_EQ(load_checkpoint(dir / "odd.dpt").config.mlp_hidden_dim(), odd.mlp_hidden_dim());
   expect_checkpoint_error(write("{not json", "json.dpt"), "__dplan_checkpoint__");
   expect_checkpoint_error(write(header(1, cfg_json, norm_json), "empty.dpt", false), "weights/");
   // An official .npz is not a checkpoint.
