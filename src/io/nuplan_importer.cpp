@@ -1385,7 +1385,10 @@ std::vector<ElementId> expert_lanes(const scenario::Map& map, const scenario::Eg
   return out;
 }
 
-// Indexes over a raw map for the crop of each scenario.
+using LightRows =
+    std::unordered_map<std::size_t, std::vector<std::pair<Fid, scenario::TrafficLightState>>>;
+
+// Indexes over a raw map for the crop of each scenario (read-only once built).
 struct RawMapIndex {
   std::unordered_map<Fid, std::vector<const GConnector*>> conn_by_exit, conn_by_entry,
       conn_by_group;
@@ -1394,7 +1397,7 @@ struct RawMapIndex {
   std::unordered_map<Fid, std::vector<Fid>> conns_by_stop;
   std::unordered_set<Fid> signalised;  // connectors with a traffic_light_status row in this log
 
-  explicit RawMapIndex(const RawMap& raw) {
+  RawMapIndex(const RawMap& raw, const LightRows& lights) {
     for (const GConnector& c : raw.connectors) {
       if (c.exit_lane) conn_by_exit[*c.exit_lane].push_back(&c);
       if (c.entry_lane) conn_by_entry[*c.entry_lane].push_back(&c);
@@ -1408,23 +1411,26 @@ struct RawMapIndex {
       if (b.from) rbc_by_from[*b.from].push_back(&b);
       if (b.to) rbc_by_to[*b.to].push_back(&b);
     }
+    for (const auto& [row, list] : lights) {
+      for (const auto& [fid, state] : list) signalised.insert(fid);
+    }
   }
 };
 
+// The entries of `key` in one of the index's maps; none when it has no entry.
+template <class V>
+const std::vector<V>& entries(const std::unordered_map<Fid, std::vector<V>>& map, Fid key) {
+  static const std::vector<V> none;
+  const auto it = map.find(key);
+  return it == map.end() ? none : it->second;
+}
+
 // The map elements within `radius` of the ego path, in the scenario frame (`origin` subtracted).
-scenario::MapData crop_map(const RawMap& raw, RawMapIndex& index, const PathSamples& path,
+scenario::MapData crop_map(const RawMap& raw, const RawMapIndex& index, const PathSamples& path,
                            double radius, Vec2 origin, double default_lane_width_m,
                            ImportReport& report, const std::string& file,
                            const std::string& scenario_id) {
   const IdMap& ids = raw.ids;
-  auto& conn_by_exit = index.conn_by_exit;
-  auto& conn_by_entry = index.conn_by_entry;
-  auto& conn_by_group = index.conn_by_group;
-  auto& lanes_by_group = index.lanes_by_group;
-  auto& rbc_by_from = index.rbc_by_from;
-  auto& rbc_by_to = index.rbc_by_to;
-  auto& conns_by_stop = index.conns_by_stop;
-  const auto& signalised = index.signalised;
   scenario::MapData md;
   std::unordered_set<Fid> kept_lanes, kept_conns, kept_blocks, kept_rbcs, kept_stops, kept_inters;
   std::size_t lanes_without_baseline = 0;
@@ -1496,14 +1502,12 @@ scenario::MapData crop_map(const RawMap& raw, RawMapIndex& index, const PathSamp
     if (g.group) l.roadblock_id = ids.id(kRoadblocks, *g.group);
     // Topology is explicit: a lane's outgoing connectors leave it (exit_lane_fid), its
     // incoming ones enter it (entry_lane_fid); devkit lane.py.
-    if (auto it = conn_by_entry.find(g.fid); it != conn_by_entry.end()) {
-      for (const GConnector* c : it->second) l.incoming.push_back(ids.id(kConnectors, c->fid));
-    }
-    if (auto it = conn_by_exit.find(g.fid); it != conn_by_exit.end()) {
-      for (const GConnector* c : it->second) l.outgoing.push_back(ids.id(kConnectors, c->fid));
-    }
+    for (const GConnector* c : entries(index.conn_by_entry, g.fid))
+      l.incoming.push_back(ids.id(kConnectors, c->fid));
+    for (const GConnector* c : entries(index.conn_by_exit, g.fid))
+      l.outgoing.push_back(ids.id(kConnectors, c->fid));
     if (g.group && g.index) {
-      for (const GLane* o : lanes_by_group[*g.group]) {
+      for (const GLane* o : entries(index.lanes_by_group, *g.group)) {
         if (!o->index || kept_lanes.count(o->fid) == 0) continue;
         if (*o->index == *g.index - 1) l.left_neighbor = ids.id(kLanes, o->fid);
         if (*o->index == *g.index + 1) l.right_neighbor = ids.id(kLanes, o->fid);
@@ -1550,7 +1554,7 @@ scenario::MapData crop_map(const RawMap& raw, RawMapIndex& index, const PathSamp
     // lane it enters (its outgoing edge).
     if (g.exit_lane) l.incoming.push_back(ids.id(kLanes, *g.exit_lane));
     if (g.entry_lane) l.outgoing.push_back(ids.id(kLanes, *g.entry_lane));
-    if (!g.stop_lines.empty() || signalised.count(g.fid) != 0)
+    if (!g.stop_lines.empty() || index.signalised.count(g.fid) != 0)
       l.traffic_light_link = std::to_string(g.fid);
     for (Fid s : g.stop_lines) {
       if (kept_stops.count(s) != 0) l.stop_line_ids.push_back(ids.id(kStopLines, s));
@@ -1570,15 +1574,15 @@ scenario::MapData crop_map(const RawMap& raw, RawMapIndex& index, const PathSamp
     b.id = ids.id(kRoadblocks, g.fid);
     b.source_id = std::to_string(g.fid);
     b.polygon = shifted(g.polygon, origin);
-    std::vector<const GLane*> members = lanes_by_group[g.fid];
+    std::vector<const GLane*> members = entries(index.lanes_by_group, g.fid);
     std::sort(members.begin(), members.end(), [](const GLane* a, const GLane* c) {
       return std::make_pair(a->index.value_or(0), a->fid) <
              std::make_pair(c->index.value_or(0), c->fid);
     });
     for (const GLane* l : members) b.lane_ids.push_back(ids.id(kLanes, l->fid));
-    for (const GBlock* c : rbc_by_to[g.fid])
+    for (const GBlock* c : entries(index.rbc_by_to, g.fid))
       b.incoming.push_back(ids.id(kRoadblockConnectors, c->fid));
-    for (const GBlock* c : rbc_by_from[g.fid])
+    for (const GBlock* c : entries(index.rbc_by_from, g.fid))
       b.outgoing.push_back(ids.id(kRoadblockConnectors, c->fid));
     md.roadblocks.push_back(std::move(b));
   }
@@ -1589,7 +1593,7 @@ scenario::MapData crop_map(const RawMap& raw, RawMapIndex& index, const PathSamp
     b.source_id = std::to_string(g.fid);
     b.is_connector = true;
     b.polygon = shifted(g.polygon, origin);
-    std::vector<const GConnector*> members = conn_by_group[g.fid];
+    std::vector<const GConnector*> members = entries(index.conn_by_group, g.fid);
     std::sort(members.begin(), members.end(),
               [](const GConnector* a, const GConnector* c) { return a->fid < c->fid; });
     for (const GConnector* c : members) b.lane_ids.push_back(ids.id(kConnectors, c->fid));
@@ -1614,7 +1618,7 @@ scenario::MapData crop_map(const RawMap& raw, RawMapIndex& index, const PathSamp
     for (Fid c : g.connectors) {
       if (kept_conns.count(c) != 0) lanes.insert(ids.id(kConnectors, c));
     }
-    for (Fid c : conns_by_stop[g.fid]) {
+    for (Fid c : entries(index.conns_by_stop, g.fid)) {
       if (kept_conns.count(c) != 0) lanes.insert(ids.id(kConnectors, c));
     }
     s.lane_ids.assign(lanes.begin(), lanes.end());
@@ -1861,7 +1865,7 @@ std::vector<Scenario> NuplanImporter::import_file_impl(const std::filesystem::pa
   }
 
   // ---- traffic lights (one pass) ----
-  std::unordered_map<std::size_t, std::vector<std::pair<Fid, scenario::TrafficLightState>>> lights;
+  LightRows lights;
   {
     Query q(db, "SELECT lidar_pc_token, lane_connector_id, status FROM traffic_light_status",
             "traffic_light_status");
@@ -1916,14 +1920,10 @@ std::vector<Scenario> NuplanImporter::import_file_impl(const std::filesystem::pa
   const RawMap raw = gpkg.read(region, report, file);
   const std::string map_name = !log.map_version.empty() ? log.map_version : log.location;
 
-  RawMapIndex index(raw);
-  auto& signalised = index.signalised;
-  for (const auto& [row, list] : lights) {
-    for (const auto& [fid, state] : list) signalised.insert(fid);
-  }
+  const RawMapIndex index(raw, lights);
   {
     std::set<Fid> unknown;
-    for (Fid f : signalised) {
+    for (Fid f : index.signalised) {
       if (!raw.ids.has(kConnectors, f)) unknown.insert(f);
     }
     for (Fid f : unknown) {
