@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # fuzz_smoke.sh [SECONDS]: configures (scripts/fuzz_configure.sh) and builds the libFuzzer
 # targets (build/fuzz, clang; libtorch only for the checkpoint target), seeds them
-# (tests/fuzz/make_corpus.sh) and runs each for SECONDS (default 20) on its seeds. Exits non-zero on the first crash, leak,
-# timeout or sanitizer report; the input is left as build/fuzz/fuzz/artifacts/<target>/crash-*.
+# (tests/fuzz/make_corpus.sh) and runs each for SECONDS (default 20) on its seeds. Exits
+# non-zero on the first crash, leak, timeout or sanitizer report; the input is left as
+# build/fuzz/fuzz/artifacts/<target>/crash-*.
 # The mutation seed is fixed (DPLAN_FUZZ_SEED, default 1) so that CI runs the same inputs.
 # See tests/fuzz/README.md.
 set -euo pipefail

@@ -100,16 +100,18 @@ void check_config_fits(const ModelConfig& c, const StateDict& weights, const std
     throw CheckpointError(origin, prefix,
                           prefix.empty() ? "no weights" : "no weights (no " + prefix + "* arrays)");
   }
-  auto refuse = [&](const char* field, std::int64_t value, const std::string& reason) {
+  auto refuse = [&](const char* field, double value, const std::string& reason) {
     throw CheckpointError(origin, std::string("model_config.") + field,
                           fmt::format("{} is more than the weights hold ({})", value, reason));
   };
   const std::int64_t encoder_blocks = block_count(weights, "encoder.encoder.fusion.blocks.");
   const std::int64_t decoder_blocks = block_count(weights, "decoder.decoder.dit.blocks.");
   if (c.encoder_depth > encoder_blocks)
-    refuse("encoder_depth", c.encoder_depth, fmt::format("{} fusion blocks", encoder_blocks));
+    refuse("encoder_depth", static_cast<double>(c.encoder_depth),
+           fmt::format("{} fusion blocks", encoder_blocks));
   if (c.decoder_depth > decoder_blocks)
-    refuse("decoder_depth", c.decoder_depth, fmt::format("{} DiT blocks", decoder_blocks));
+    refuse("decoder_depth", static_cast<double>(c.decoder_depth),
+           fmt::format("{} DiT blocks", decoder_blocks));
   std::int64_t widest = 0;
   for (const auto& [key, value] : weights) {
     for (const auto d : value.sizes()) widest = std::max(widest, d);
@@ -133,11 +135,7 @@ void check_config_fits(const ModelConfig& c, const StateDict& weights, const std
       {"future_len", 4.0 * (static_cast<double>(c.future_len) + 1.0)},
   };
   for (const auto& [field, size] : sizes) {
-    // Written so that a NaN is refused too.
-    if (!(size <= static_cast<double>(widest))) {
-      throw CheckpointError(origin, std::string("model_config.") + field,
-                            fmt::format("{} is more than the weights hold ({})", size, why));
-    }
+    if (!(size <= static_cast<double>(widest))) refuse(field, size, why);  // NaN too
   }
 }
 
