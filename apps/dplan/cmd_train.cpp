@@ -35,6 +35,7 @@ struct TrainCliOptions {
   bool no_dropout = false;
   bool no_ema = false;
   int predicted_neighbors = -1;
+  bool ego_state_input = false;
   bool quiet = false;
 };
 
@@ -62,6 +63,7 @@ int run_train(const TrainCliOptions& o) {
   if (o.no_dropout) cfg.dropout = false;
   if (o.no_ema) cfg.ema = false;
   if (o.predicted_neighbors >= 0) cfg.predicted_neighbors = o.predicted_neighbors;
+  if (o.ego_state_input) cfg.ego_state_input = true;
   train::TrainHooks hooks;
   hooks.quiet = o.quiet;
   const auto r = train::train(cfg, o.out, o.resume, hooks);
@@ -99,6 +101,8 @@ void register_train(CLI::App& app, Action& action) {
   cmd->add_flag("--no-dropout", o->no_dropout, "Ablation: no dropout / DropPath");
   cmd->add_flag("--no-ema", o->no_ema, "Plan with the raw weights instead of the EMA");
   cmd->add_option("--predicted-neighbors", o->predicted_neighbors, "Ablation: jointly denoised neighbours (default 10)");
+  cmd->add_flag("--ego-state-input", o->ego_state_input,
+                "Ablation: the ego's velocity, acceleration, steering and yaw rate as a model input");
   cmd->add_flag("-q,--quiet", o->quiet, "No progress line");
   cmd->callback([o, &action] { action = [o] { return run_train(*o); }; });
 }

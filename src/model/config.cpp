@@ -120,6 +120,7 @@ std::string ModelConfig::to_string() const {
   for_each_int(copy,
                [&](const char* key, std::int64_t v) { out += fmt::format(" {}={}", key, v); });
   for_each_double(copy, [&](const char* key, double v) { out += fmt::format(" {}={}", key, v); });
+  if (ego_state_input) out += " ego_state_input=true";
   return out;
 }
 
@@ -129,6 +130,7 @@ std::string ModelConfig::to_json() const {
   ModelConfig copy = *this;
   for_each_int(copy, [&](const char* key, std::int64_t v) { j[key] = v; });
   for_each_double(copy, [&](const char* key, double v) { j[key] = v; });
+  if (ego_state_input) j["ego_state_input"] = true;
   j["diffusion_model_type"] = "x_start";
   return j.dump(2);
 }
@@ -154,6 +156,11 @@ ModelConfig ModelConfig::from_json(const std::string& json, const std::string& o
     if (!j[key].is_number()) throw ConfigError(origin, key, "expected a number");
     v = j[key].get<double>();
   });
+  if (j.contains("ego_state_input")) {
+    if (!j["ego_state_input"].is_boolean())
+      throw ConfigError(origin, "ego_state_input", "expected true or false");
+    c.ego_state_input = j["ego_state_input"].get<bool>();
+  }
   // An official args.json has no name: call it by the named config it equals, if any.
   if (!j.contains("name")) {
     for (const auto& known : names()) {
@@ -182,7 +189,7 @@ bool operator==(const ModelConfig& a, const ModelConfig& b) {
   for_each_int(y, [&](const char*, std::int64_t v) { yi.push_back(v); });
   for_each_double(x, [&](const char*, double v) { xd.push_back(v); });
   for_each_double(y, [&](const char*, double v) { yd.push_back(v); });
-  return xi == yi && xd == yd;
+  return xi == yi && xd == yd && a.ego_state_input == b.ego_state_input;
 }
 
 }  // namespace dplan::model

@@ -8,6 +8,10 @@ namespace dplan::model {
 
 namespace {
 
+// ego_current_state columns the ego-state ablation reads: vx, vy, ax, ay, steering, yaw rate.
+constexpr std::int64_t kEgoStateFirst = 4;
+constexpr std::int64_t kEgoStateDims = 6;
+
 torch::Tensor modulate(const torch::Tensor& x, const torch::Tensor& shift,
                        const torch::Tensor& scale) {
   return x * (1 + scale.unsqueeze(1)) + shift.unsqueeze(1);
@@ -132,6 +136,10 @@ Conditioning Conditioning::row(std::int64_t s) const {
 
 DiTImpl::DiTImpl(const ModelConfig& c) : config(c) {
   route_encoder = register_module("route_encoder", RouteEncoder(c));
+  if (c.ego_state_input) {
+    ego_state_proj = register_module(
+        "ego_state_proj", Mlp(kEgoStateDims, c.hidden_dim, c.hidden_dim, Gelu::kExact, 0.0));
+  }
   agent_embedding = register_module("agent_embedding", torch::nn::Embedding(2, c.hidden_dim));
   preproj = register_module(
       "preproj", Mlp(c.output_dim(), c.preproj_hidden_dim, c.hidden_dim, Gelu::kExact, 0.0));
@@ -145,7 +153,8 @@ DiTImpl::DiTImpl(const ModelConfig& c) : config(c) {
 }
 
 DecoderContext DiTImpl::prepare(const torch::Tensor& encoding, const torch::Tensor& route_lanes,
-                                const torch::Tensor& neighbor_current_mask) {
+                                const torch::Tensor& neighbor_current_mask,
+                                const torch::Tensor& ego_current_state) {
   TORCH_CHECK(encoding.dim() == 3 && encoding.size(2) == config.hidden_dim,
               "DiT::prepare: encoding must be [B, N, ", config.hidden_dim, "], got ",
               encoding.sizes());
@@ -155,6 +164,17 @@ DecoderContext DiTImpl::prepare(const torch::Tensor& encoding, const torch::Tens
   DecoderContext ctx;
   ctx.batch = encoding.size(0);
   ctx.route_encoding = route_encoder->forward(route_lanes);
+  if (ego_state_proj) {
+    TORCH_CHECK(ego_current_state.defined() && ego_current_state.dim() == 2 &&
+                    ego_current_state.size(0) == ctx.batch &&
+                    ego_current_state.size(1) >= kEgoStateFirst + kEgoStateDims,
+                "DiT::prepare: this model reads the ego state: ego_current_state must be [",
+                ctx.batch, ", 10]");
+    ctx.route_encoding =
+        ctx.route_encoding +
+        ego_state_proj->forward(ego_current_state.slice(1, kEgoStateFirst,
+                                                        kEgoStateFirst + kEgoStateDims));
+  }
   for (const auto& block : *blocks) {
     ctx.cross_kv.push_back(block->as<DiTBlockImpl>()->cross_attn->project_kv(encoding));
   }
@@ -201,8 +221,9 @@ torch::Tensor DiTImpl::denoise(const DecoderContext& ctx, const Conditioning& co
 
 torch::Tensor DiTImpl::forward(const torch::Tensor& x, const torch::Tensor& t,
                                const torch::Tensor& cross_c, const torch::Tensor& route_lanes,
-                               const torch::Tensor& neighbor_current_mask) {
-  auto ctx = prepare(cross_c, route_lanes, neighbor_current_mask);
+                               const torch::Tensor& neighbor_current_mask,
+                               const torch::Tensor& ego_current_state) {
+  auto ctx = prepare(cross_c, route_lanes, neighbor_current_mask, ego_current_state);
   return denoise(ctx, condition(ctx, t), x);
 }
 

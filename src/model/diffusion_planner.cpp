@@ -96,7 +96,8 @@ torch::Tensor DiffusionPlannerImpl::denoise(const EncoderOutput& encoded,
   const auto b = x_t.size(0);
   auto t_b = t.dim() == 0 ? t.reshape({1}).expand({b}) : t;
   auto out = dit_->forward(x_t.reshape({b, p, config_.output_dim()}), t_b, encoded.encoding,
-                           normalized.route_lanes, neighbor_current_mask(normalized));
+                           normalized.route_lanes, neighbor_current_mask(normalized),
+                           normalized.ego_current_state);
   return out.view({b, p, config_.state_len(), 4});
 }
 

@@ -66,7 +66,8 @@ PlanResult plan_with_noise(DiffusionPlanner& model, const StateNormalizer& state
   auto kept_missing = missing.index_select(1, (rows.slice(0, 1) - 1));  // [B, P'-1]
 
   auto& dit = model->dit();
-  auto ctx = dit->prepare(encoded.encoding, normalized.route_lanes, kept_missing);
+  auto ctx = dit->prepare(encoded.encoding, normalized.route_lanes, kept_missing,
+                          normalized.ego_current_state);
   if (b > 1 && k > 1) ctx = repeat_context(ctx, k);
 
   const auto times = diffusion::evaluation_times(options.sampler);

@@ -69,6 +69,7 @@ std::string TrainConfig::to_json() const {
   j["model"] = model;
   j["dropout"] = dropout;
   j["predicted_neighbors"] = predicted_neighbors;
+  j["ego_state_input"] = ego_state_input;
   j["epochs"] = epochs;
   j["max_steps"] = max_steps;
   j["batch_size"] = batch_size;
@@ -124,6 +125,7 @@ TrainConfig TrainConfig::from_json(const std::string& text, const std::string& o
                                               "model",
                                               "dropout",
                                               "predicted_neighbors",
+                                              "ego_state_input",
                                               "epochs",
                                               "max_steps",
                                               "batch_size",
@@ -157,6 +159,7 @@ TrainConfig TrainConfig::from_json(const std::string& text, const std::string& o
   get(j, "model", c.model);
   get(j, "dropout", c.dropout);
   get(j, "predicted_neighbors", c.predicted_neighbors);
+  get(j, "ego_state_input", c.ego_state_input);
   get(j, "epochs", c.epochs);
   get(j, "max_steps", c.max_steps);
   get(j, "batch_size", c.batch_size);

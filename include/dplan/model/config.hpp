@@ -47,6 +47,14 @@ struct ModelConfig {
   double mlp_ratio = 4.0;                 ///< fusion / DiT MLP hidden = D * mlp_ratio
   std::int64_t frequency_embedding_size = 256;  ///< timestep sinusoid width (cos half first)
 
+  // --- dplan extension (not in the official model) ---------------------------------------------
+  /// The paper's "with ego state" ablation: the ego's current velocity, acceleration, steering
+  /// and yaw rate (ego_current_state[4:10], normalized) go through an Mlp (`decoder.decoder.dit.
+  /// ego_state_proj`) and are added to the DiT's adaLN conditioning. Off in the official model,
+  /// whose network reads only ego_current_state[:4]. JSON key "ego_state_input", written only
+  /// when true, so official configs stay byte-identical.
+  bool ego_state_input = false;
+
   /// The official default ("paper"), and smaller configs for CPU training ("small", "tiny").
   static ModelConfig named(const std::string& name);
   static std::vector<std::string> names();

@@ -110,9 +110,11 @@ class DiTImpl : public torch::nn::Module {
   explicit DiTImpl(const ModelConfig& config);
 
   /// encoding [Bc, 107, D]; route_lanes [Bc, 25, 20, 12]; neighbor_current_mask [Bc, P-1]
-  /// bool (true = the neighbour's current state is all zero).
+  /// bool (true = the neighbour's current state is all zero); ego_current_state [Bc, 10]
+  /// normalized, read only when config.ego_state_input (and then required).
   DecoderContext prepare(const torch::Tensor& encoding, const torch::Tensor& route_lanes,
-                         const torch::Tensor& neighbor_current_mask);
+                         const torch::Tensor& neighbor_current_mask,
+                         const torch::Tensor& ego_current_state = {});
   /// t [S]: with Bc == 1 one row per timestep; with Bc > 1, S must be 1 or Bc.
   Conditioning condition(const DecoderContext& ctx, const torch::Tensor& t);
   /// x [B, P, 324] (normalized states, flattened (81, 4) row-major) -> x0 [B, P, 324].
@@ -122,9 +124,11 @@ class DiTImpl : public torch::nn::Module {
   /// The official DiT.forward(x, t, cross_c, route_lanes, neighbor_current_mask).
   torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& t,
                         const torch::Tensor& cross_c, const torch::Tensor& route_lanes,
-                        const torch::Tensor& neighbor_current_mask);
+                        const torch::Tensor& neighbor_current_mask,
+                        const torch::Tensor& ego_current_state = {});
 
   RouteEncoder route_encoder{nullptr};
+  Mlp ego_state_proj{nullptr};  ///< only with config.ego_state_input: [.., 6] -> [.., D]
   torch::nn::Embedding agent_embedding{nullptr};
   Mlp preproj{nullptr};
   TimestepEmbedder t_embedder{nullptr};

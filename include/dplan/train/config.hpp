@@ -29,6 +29,7 @@ struct TrainConfig {
   std::string model = "small";   ///< ModelConfig name ("paper", "small", "tiny")
   bool dropout = true;           ///< false: every dropout / DropPath rate 0 (ablation)
   int predicted_neighbors = 10;  ///< jointly denoised neighbours (ablation: fewer)
+  bool ego_state_input = false;  ///< ablation: the ego's velocity etc. as an input (ModelConfig)
   // ---- optimisation (the official recipe) ----
   int epochs = 20;
   std::int64_t max_steps = 0;  ///< stop after this many optimiser steps (0 = no limit)

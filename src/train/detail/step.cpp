@@ -5,6 +5,7 @@ namespace dplan::train::detail {
 model::ModelConfig model_config(const TrainConfig& cfg) {
   model::ModelConfig m = model::ModelConfig::named(cfg.model);
   m.predicted_neighbor_num = cfg.predicted_neighbors;
+  m.ego_state_input = cfg.ego_state_input;
   if (!cfg.dropout) {
     m.encoder_drop_path_rate = 0.0;
     m.decoder_drop_path_rate = 0.0;

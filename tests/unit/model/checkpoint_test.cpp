@@ -80,6 +80,35 @@ TEST(Checkpoint, RoundTripKeepsWeightsEmaConfigAndNormalizer) {
   EXPECT_TRUE(torch::equal(plan_once(raw, norm, in), plan_once(m, norm, in)));
 }
 
+// A model with the ego-state input round-trips, and its weights do not load into the official
+// architecture (nor the official weights into it): the config decides, and the error says which
+// keys differ.
+TEST(Checkpoint, EgoStateModelRoundTripsAndIsNotConfusedWithTheOfficialOne) {
+  test::TempDir dir;
+  auto cfg = ModelConfig::named("tiny");
+  cfg.ego_state_input = true;
+  auto m = random_model(cfg, 11);
+  auto norm = Normalization::official();
+  save_checkpoint(Checkpoint::from_model(m, norm), dir / "ego.dpt");
+  auto back = load_checkpoint(dir / "ego.dpt");
+  EXPECT_TRUE(back.config.ego_state_input);
+  auto in = test::normalized_scene(cfg, SyntheticScene::typical(), 12);
+  auto loaded = back.make_model();
+  EXPECT_TRUE(torch::equal(plan_once(loaded, norm, in), plan_once(m, norm, in)));
+
+  OfficialWeights w;
+  w.weights = state_dict(*m);
+  w.args_json = ModelConfig::named("tiny").to_json();  // says: no ego-state input
+  w.normalization_json = norm.to_json();
+  write_official_npz(w, dir / "mismatch.npz");
+  try {
+    load_any_weights(dir / "mismatch.npz");
+    FAIL() << "loaded weights with an ego_state_proj into the official architecture";
+  } catch (const CheckpointError& e) {
+    EXPECT_NE(std::string(e.what()).find("ego_state_proj"), std::string::npos) << e.what();
+  }
+}
+
 TEST(Checkpoint, ExportImportRoundTripGivesIdenticalOutputs) {
   test::TempDir dir;
   auto cfg = ModelConfig::named("tiny");

@@ -292,6 +292,53 @@ TEST(Decoder, MaskedNeighboursDoNotInfluenceTheOthers) {
   EXPECT_GT(test::max_abs_diff(a[0][0], c[0][0]), 1e-4);
 }
 
+// The ego-state ablation (a dplan extension): off, the network ignores ego_current_state[4:10]
+// as the official one does; on, it has one more Mlp and the ego's velocity changes the output.
+TEST(Decoder, EgoStateInputIsReadOnlyWhenEnabled) {
+  auto read_velocity = [](bool enabled) {
+    auto cfg = ModelConfig::named("tiny");
+    cfg.ego_state_input = enabled;
+    DiffusionPlanner m(cfg, 1);
+    randomize_weights(*m, 8);
+    m->eval();
+    torch::NoGradGuard g;
+    auto in = normalized_scene(cfg, SyntheticScene::typical(), 9);
+    auto x = torch::randn({1, 11, 81, 4}, make_generator(10));
+    auto t = torch::full({1}, 0.3);
+    auto a = m->denoise(m->encode(in), in, x, t);
+    in.ego_current_state.select(1, 4).add_(0.5);  // +10 m/s forward (normalized by 20)
+    auto b = m->denoise(m->encode(in), in, x, t);
+    return test::max_abs_diff(a, b);
+  };
+  EXPECT_EQ(read_velocity(false), 0.0);
+  EXPECT_GT(read_velocity(true), 1e-3);
+
+  auto cfg = ModelConfig::named("small");
+  const auto official = DiffusionPlanner(cfg)->parameter_count();
+  EXPECT_EQ(cfg.to_json().find("ego_state_input"), std::string::npos);  // args.json unchanged
+  cfg.ego_state_input = true;
+  const auto d = cfg.hidden_dim;
+  EXPECT_EQ(DiffusionPlanner(cfg)->parameter_count(), official + (6 * d + d) + (d * d + d));
+  const auto back = ModelConfig::from_json(cfg.to_json(), "test");
+  EXPECT_TRUE(back.ego_state_input);
+  EXPECT_EQ(back, cfg);
+  EXPECT_NE(back, ModelConfig::named("small"));
+  try {
+    ModelConfig::from_json(R"({"ego_state_input": 1})", "args.json");
+    FAIL();
+  } catch (const ConfigError& e) {
+    EXPECT_EQ(e.field(), "ego_state_input");
+  }
+  // The DiT refuses to run without the state it was built to read.
+  DiffusionPlanner m(cfg, 1);
+  m->eval();
+  torch::NoGradGuard g;
+  auto in = normalized_scene(cfg, SyntheticScene::typical(), 9);
+  auto enc = m->encode(in);
+  auto mask = m->neighbor_current_mask(in);
+  EXPECT_THROW(m->dit()->prepare(enc.encoding, in.route_lanes, mask), c10::Error);
+}
+
 TEST(Decoder, TimestepEmbeddingIsCosFirstOnRawT) {
   auto t = torch::tensor({0.5f});
   auto e = TimestepEmbedderImpl::sinusoid(t, 256);

@@ -16,6 +16,7 @@
 
 #include "dplan/core/error.hpp"
 #include "dplan/model/checkpoint.hpp"
+#include "dplan/model/diffusion_planner.hpp"
 #include "dplan/scenario/store.hpp"
 #include "support/test_support.hpp"
 #include "unit/features/test_scenes.hpp"
@@ -103,6 +104,29 @@ TEST_F(Trainer, TheLossFalls) {
   int steps = 0;
   while (std::getline(log, line)) steps += nlohmann::json::parse(line).contains("loss") ? 1 : 0;
   EXPECT_GE(steps, 1);
+}
+
+// The ego-state ablation end to end: the flag reaches the model, the run's config and the
+// checkpoint, and the new input's weights train (their gradient is not cut off).
+TEST_F(Trainer, EgoStateInputTrainsItsProjection) {
+  TrainConfig c = small_config(dir_ / "s.db");
+  c.ego_state_input = true;
+  c.max_steps = 6;
+  TrainHooks hooks;
+  hooks.quiet = true;
+  const TrainResult r = train(c, dir_ / "run", false, hooks);
+  ASSERT_EQ(r.steps, 6);
+  EXPECT_TRUE(TrainConfig::load((dir_ / "run" / "config.json").string()).ego_state_input);
+  const model::Checkpoint ck = model::load_checkpoint(dir_ / "run" / "model.dpt");
+  EXPECT_TRUE(ck.config.ego_state_input);
+  const std::string key = "decoder.decoder.dit.ego_state_proj.fc1.weight";
+  ASSERT_TRUE(ck.weights.count(key));
+  model::DiffusionPlanner fresh(ck.config, c.seed);
+  torch::Tensor initial;
+  for (const auto& p : fresh->named_parameters())
+    if (p.key() == key) initial = p.value();
+  ASSERT_TRUE(initial.defined());
+  EXPECT_GT((ck.weights.at(key) - initial).abs().max().item<double>(), 1e-6);
 }
 
 TEST_F(Trainer, AResumedRunEqualsAnUninterruptedOne) {
