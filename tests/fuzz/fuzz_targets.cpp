@@ -1,8 +1,11 @@
 #include "fuzz/fuzz_targets.hpp"
 
 #include <sqlite3.h>
+#include <sys/types.h>
 #include <unistd.h>
 
+#include <cerrno>
+#include <csignal>
 #include <cstdlib>
 #include <fstream>
 #include <stdexcept>
@@ -198,9 +201,30 @@ void config(const std::uint8_t* data, std::size_t size) {
 
 }  // namespace
 
+void remove_dead_scratch_dirs(const fs::path& tmp) {
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(tmp, ec)) {
+    const std::string name = entry.path().filename().string();
+    const std::string prefix = "dplan_fuzz.";
+    if (name.rfind(prefix, 0) != 0 || !entry.is_directory(ec)) continue;
+    const auto dot = name.find('.', prefix.size());
+    if (dot == std::string::npos) continue;
+    const std::string pid_text = name.substr(prefix.size(), dot - prefix.size());
+    if (pid_text.empty() || pid_text.size() > 9 ||
+        pid_text.find_first_not_of("0123456789") != std::string::npos)
+      continue;
+    const auto pid = static_cast<pid_t>(std::stol(pid_text));
+    if (::kill(pid, 0) == 0 || errno != ESRCH) continue;  // alive, or not ours to judge
+    fs::remove_all(entry.path(), ec);
+  }
+}
+
 const fs::path& scratch_dir() {
   static const fs::path dir = [] {
-    std::string tmpl = (fs::temp_directory_path() / "dplan_fuzz.XXXXXX").string();
+    const fs::path tmp = fs::temp_directory_path();
+    remove_dead_scratch_dirs(tmp);
+    std::string tmpl =
+        (tmp / ("dplan_fuzz." + std::to_string(::getpid()) + ".XXXXXX")).string();
     if (::mkdtemp(tmpl.data()) == nullptr) throw std::runtime_error("fuzz: mkdtemp failed");
     std::atexit([] {
       std::error_code ec;

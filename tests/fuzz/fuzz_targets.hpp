@@ -29,7 +29,12 @@ const FuzzTarget& fuzz_target(const std::string& name);
 /// Runs `target` on one input; dplan::Error is swallowed, anything else escapes.
 void run_input(const FuzzTarget& target, const std::uint8_t* data, std::size_t size);
 
-/// A per-process scratch directory, removed at exit.
+/// A per-process scratch directory, `<tmp>/dplan_fuzz.<pid>.XXXXXX`, removed at exit; making it
+/// first removes the ones of processes that are gone (see remove_dead_scratch_dirs).
 const std::filesystem::path& scratch_dir();
+
+/// Removes `dir/dplan_fuzz.<pid>.*` directories whose process no longer exists: libFuzzer leaves
+/// through _Exit on a crash, timeout or out-of-memory input, so the atexit cleanup never runs.
+void remove_dead_scratch_dirs(const std::filesystem::path& dir);
 
 }  // namespace dplan::fuzz
