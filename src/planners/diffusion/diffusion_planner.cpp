@@ -180,6 +180,11 @@ DiffusionPlanner::DiffusionPlanner(DiffusionPlannerConfig config)
   }
   impl_->checkpoint =
       model::load_any_weights(config_.checkpoint, model::ModelConfig::named("paper"));
+  if (impl_->checkpoint.config.ego_state_input && config_.features.inference_ego_state) {
+    throw ConfigError("diffusion planner", "features.inference_ego_state",
+                      "the checkpoint's model reads the ego's velocity (ego_state_input); the "
+                      "constant inference ego state would hand it zeros");
+  }
   impl_->net = impl_->checkpoint.make_model(/*prefer_ema=*/true);
   impl_->net->eval();
   impl_->device = torch::Device(config_.device);

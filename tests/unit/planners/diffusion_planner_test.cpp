@@ -26,8 +26,10 @@ namespace fs = std::filesystem;
 
 // A tiny random-weight checkpoint whose zero-initialised layers are filled too, so that plans
 // depend on the noise and the inputs.
-fs::path make_checkpoint(const fs::path& dir) {
-  model::DiffusionPlanner net(model::ModelConfig::named("tiny"), 3);
+fs::path make_checkpoint(const fs::path& dir, bool ego_state_input = false) {
+  model::ModelConfig mc = model::ModelConfig::named("tiny");
+  mc.ego_state_input = ego_state_input;
+  model::DiffusionPlanner net(mc, 3);
   {
     torch::NoGradGuard no_grad;
     auto gen = model::make_generator(4);
@@ -35,7 +37,7 @@ fs::path make_checkpoint(const fs::path& dir) {
       if (p.abs().sum().item<double>() == 0.0) p.normal_(0.0, 0.05, gen);
     }
   }
-  const fs::path path = dir / "tiny.dpt";
+  const fs::path path = dir / (ego_state_input ? "tiny-ego.dpt" : "tiny.dpt");
   model::save_checkpoint(model::Checkpoint::from_model(net, model::Normalization::official()),
                          path);
   return path;
@@ -120,6 +122,38 @@ TEST_F(DiffusionPlannerTest, DrivesAWholeSimulationWithFinitePlans) {
     EXPECT_GE(p.trajectory.end_time_us() - p.trajectory.start_time_us(), 8'000'000);
     EXPECT_FALSE(p.predictions.empty());  // the lead vehicle is predicted
   }
+}
+
+// A checkpoint trained with --ego-state-input is handed the ego's velocity by the planner (the
+// official model's plan does not depend on it), and a feature config that would replace it with
+// the official constant is refused.
+TEST_F(DiffusionPlannerTest, AnEgoStateModelSeesTheEgoVelocity) {
+  const scenario::Scenario sc = test::long_scenario("dp-ego", 120);
+  const features::FeatureConfig fc;
+  const auto sample = features::build_features(features::from_scenario(sc, 30, false, fc), fc);
+  auto faster = sample;
+  faster.ego_current_state[4] += 5.0F;
+  auto plan_difference = [&](const fs::path& ckpt) {
+    DiffusionPlannerConfig c = config();
+    c.checkpoint = ckpt.string();
+    DiffusionPlanner planner(c);
+    const DiffusionPlan a = planner.plan_sample(sample, 0);
+    planner.reseed(c.seed);
+    const DiffusionPlan b = planner.plan_sample(faster, 0);
+    EXPECT_EQ(a.status, sim::PlanStatus::kOk) << a.message;
+    double d = 0.0;
+    for (std::size_t i = 0; i < a.ego.size(); ++i)
+      d = std::max(d, std::hypot(a.ego[i].x - b.ego[i].x, a.ego[i].y - b.ego[i].y));
+    return d;
+  };
+  EXPECT_EQ(plan_difference(checkpoint_), 0.0);
+  const fs::path ego = make_checkpoint(dir_.path(), /*ego_state_input=*/true);
+  EXPECT_GT(plan_difference(ego), 1e-3);
+
+  DiffusionPlannerConfig c = config();
+  c.checkpoint = ego.string();
+  c.features.inference_ego_state = true;
+  EXPECT_THROW(DiffusionPlanner{c}, ConfigError);
 }
 
 TEST_F(DiffusionPlannerTest, TheRegistryMakesIt) {
