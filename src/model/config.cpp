@@ -46,6 +46,13 @@ void for_each_double(ModelConfig& c, F&& f) {
   f("mlp_ratio", c.mlp_ratio);
 }
 
+// dplan's extensions of the official model: off by default, written only when on (so that an
+// official config's JSON stays exactly the official args.json).
+template <typename F>
+void for_each_bool(ModelConfig& c, F&& f) {
+  f("ego_state_input", c.ego_state_input);
+}
+
 }  // namespace
 
 ModelConfig ModelConfig::named(const std::string& name) {
@@ -120,7 +127,9 @@ std::string ModelConfig::to_string() const {
   for_each_int(copy,
                [&](const char* key, std::int64_t v) { out += fmt::format(" {}={}", key, v); });
   for_each_double(copy, [&](const char* key, double v) { out += fmt::format(" {}={}", key, v); });
-  if (ego_state_input) out += " ego_state_input=true";
+  for_each_bool(copy, [&](const char* key, bool v) {
+    if (v) out += fmt::format(" {}=true", key);
+  });
   return out;
 }
 
@@ -130,7 +139,9 @@ std::string ModelConfig::to_json() const {
   ModelConfig copy = *this;
   for_each_int(copy, [&](const char* key, std::int64_t v) { j[key] = v; });
   for_each_double(copy, [&](const char* key, double v) { j[key] = v; });
-  if (ego_state_input) j["ego_state_input"] = true;
+  for_each_bool(copy, [&](const char* key, bool v) {
+    if (v) j[key] = true;
+  });
   j["diffusion_model_type"] = "x_start";
   return j.dump(2);
 }
@@ -156,11 +167,11 @@ ModelConfig ModelConfig::from_json(const std::string& json, const std::string& o
     if (!j[key].is_number()) throw ConfigError(origin, key, "expected a number");
     v = j[key].get<double>();
   });
-  if (j.contains("ego_state_input")) {
-    if (!j["ego_state_input"].is_boolean())
-      throw ConfigError(origin, "ego_state_input", "expected true or false");
-    c.ego_state_input = j["ego_state_input"].get<bool>();
-  }
+  for_each_bool(c, [&](const char* key, bool& v) {
+    if (!j.contains(key)) return;
+    if (!j[key].is_boolean()) throw ConfigError(origin, key, "expected true or false");
+    v = j[key].get<bool>();
+  });
   // An official args.json has no name: call it by the named config it equals, if any.
   if (!j.contains("name")) {
     for (const auto& known : names()) {
@@ -185,11 +196,14 @@ bool operator==(const ModelConfig& a, const ModelConfig& b) {
   ModelConfig x = a, y = b;
   std::vector<std::int64_t> xi, yi;
   std::vector<double> xd, yd;
+  std::vector<bool> xb, yb;
   for_each_int(x, [&](const char*, std::int64_t v) { xi.push_back(v); });
   for_each_int(y, [&](const char*, std::int64_t v) { yi.push_back(v); });
   for_each_double(x, [&](const char*, double v) { xd.push_back(v); });
   for_each_double(y, [&](const char*, double v) { yd.push_back(v); });
-  return xi == yi && xd == yd && a.ego_state_input == b.ego_state_input;
+  for_each_bool(x, [&](const char*, bool v) { xb.push_back(v); });
+  for_each_bool(y, [&](const char*, bool v) { yb.push_back(v); });
+  return xi == yi && xd == yd && xb == yb;
 }
 
 }  // namespace dplan::model

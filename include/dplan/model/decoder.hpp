@@ -90,7 +90,7 @@ TORCH_MODULE(FinalLayer);
 
 /// What the 11 evaluations of one plan share.
 struct DecoderContext {
-  torch::Tensor route_encoding;    ///< [Bc, D]
+  torch::Tensor route_encoding;    ///< [Bc, D]; + the ego-state embedding (ego_state_input)
   std::vector<KeyValue> cross_kv;  ///< per DiT block, [Bc, heads, 107, D/heads] each
   torch::Tensor self_mask;         ///< [Bc, P] bool (ego false, neighbours: current missing)
   std::int64_t batch = 0;          ///< Bc; denoise() accepts B == Bc, or any B when Bc == 1
