@@ -1,8 +1,8 @@
 // dplan train --data STORE|NPZ_DIR [--split train] --config NAME|FILE.json --out RUN [--resume]
 //             [--device cpu|cuda]: the official training recipe in C++.
-#include <iostream>
-
 #include <fmt/format.h>
+
+#include <iostream>
 
 #include "commands.hpp"
 #include "dplan/train/trainer.hpp"
@@ -68,20 +68,26 @@ int run_train(const TrainCliOptions& o) {
   hooks.quiet = o.quiet;
   const auto r = train::train(cfg, o.out, o.resume, hooks);
   if (!o.quiet) {
-    std::cout << fmt::format("trained {} steps ({} epochs) in {:.1f} s; last loss {:.4f}, validation loss {:.4f}\n"
-                             "model (EMA weights): {}\n",
-                             r.steps, r.epochs_completed, r.seconds, r.last_loss, r.last_val_loss, r.model.string());
+    std::cout << fmt::format(
+        "trained {} steps ({} epochs) in {:.1f} s; last loss {:.4f}, validation loss {:.4f}\n"
+        "model (EMA weights): {}\n",
+        r.steps, r.epochs_completed, r.seconds, r.last_loss, r.last_val_loss, r.model.string());
   }
   return kOk;
 }
 
 void register_train(CLI::App& app, Action& action) {
   auto o = std::make_shared<TrainCliOptions>();
-  auto* cmd = app.add_subcommand("train", "Train Diffusion Planner with the official recipe (resumable, data-parallel)");
-  cmd->add_option("--data", o->data, "Scenario store or directory of official-layout .npz samples")->required();
+  auto* cmd = app.add_subcommand(
+      "train", "Train Diffusion Planner with the official recipe (resumable, data-parallel)");
+  cmd->add_option("--data", o->data, "Scenario store or directory of official-layout .npz samples")
+      ->required();
   cmd->add_option("--split", o->split, "Training split of the store (default train)");
-  cmd->add_option("--config", o->config, "Named config (paper, cpu, tiny) or a JSON file")->default_val("cpu");
-  cmd->add_option("--out", o->out, "Run directory (config.json, metrics.jsonl, checkpoints/, model.dpt)")->required();
+  cmd->add_option("--config", o->config, "Named config (paper, cpu, tiny) or a JSON file")
+      ->default_val("cpu");
+  cmd->add_option("--out", o->out,
+                  "Run directory (config.json, metrics.jsonl, checkpoints/, model.dpt)")
+      ->required();
   cmd->add_flag("--resume", o->resume, "Continue the run in --out exactly where it stopped");
   cmd->add_option("--device", o->device, "cpu or cuda[:N]");
   cmd->add_option("--epochs", o->epochs, "Override the config's epochs");
@@ -91,18 +97,23 @@ void register_train(CLI::App& app, Action& action) {
   cmd->add_option("--workers", o->workers, "Feature-building threads");
   cmd->add_option("--lr", o->lr, "Base learning rate");
   cmd->add_option("--model", o->model, "Model config (paper, small, tiny)");
-  cmd->add_option("--val-data", o->val_data, "Validation store or .npz directory (default: the training store)");
+  cmd->add_option("--val-data", o->val_data,
+                  "Validation store or .npz directory (default: the training store)");
   cmd->add_option("--val-split", o->val_split, "Validation split (default val)");
-  cmd->add_option("--max-scenarios", o->max_scenarios, "Use at most this many scenarios of the split");
+  cmd->add_option("--max-scenarios", o->max_scenarios,
+                  "Use at most this many scenarios of the split");
   cmd->add_option("--checkpoint-every", o->checkpoint_every, "Steps between checkpoints");
   cmd->add_option("--seed", o->seed, "Random seed (default 3407)");
   cmd->add_flag("--no-augmentation", o->no_augmentation, "Ablation: no state perturbation");
-  cmd->add_flag("--no-interpolation", o->no_interpolation, "Ablation: perturb without the quintic reconnection");
+  cmd->add_flag("--no-interpolation", o->no_interpolation,
+                "Ablation: perturb without the quintic reconnection");
   cmd->add_flag("--no-dropout", o->no_dropout, "Ablation: no dropout / DropPath");
   cmd->add_flag("--no-ema", o->no_ema, "Plan with the raw weights instead of the EMA");
-  cmd->add_option("--predicted-neighbors", o->predicted_neighbors, "Ablation: jointly denoised neighbours (default 10)");
-  cmd->add_flag("--ego-state-input", o->ego_state_input,
-                "Ablation: the ego's velocity, acceleration, steering and yaw rate as a model input");
+  cmd->add_option("--predicted-neighbors", o->predicted_neighbors,
+                  "Ablation: jointly denoised neighbours (default 10)");
+  cmd->add_flag(
+      "--ego-state-input", o->ego_state_input,
+      "Ablation: the ego's velocity, acceleration, steering and yaw rate as a model input");
   cmd->add_flag("-q,--quiet", o->quiet, "No progress line");
   cmd->callback([o, &action] { action = [o] { return run_train(*o); }; });
 }

@@ -26,11 +26,12 @@ RouteEncoderImpl::RouteEncoderImpl(const ModelConfig& c) {
   // The official RouteEncoder takes the *encoder* drop-path rate.
   const double p = c.encoder_drop_path_rate;
   channel_pre_project = register_module("channel_pre_project", Mlp(4, ch, ch, Gelu::kExact, 0.0));
-  token_pre_project = register_module(
-      "token_pre_project", Mlp(c.route_num * c.route_len, tok, tok, Gelu::kExact, 0.0));
+  token_pre_project = register_module("token_pre_project",
+                                      Mlp(c.route_num * c.route_len, tok, tok, Gelu::kExact, 0.0));
   Mixer = register_module("Mixer", MixerBlock(tok, ch, p));
   norm = register_module("norm", make_layer_norm(ch));
-  emb_project = register_module("emb_project", Mlp(ch, c.hidden_dim, c.hidden_dim, Gelu::kExact, p));
+  emb_project =
+      register_module("emb_project", Mlp(ch, c.hidden_dim, c.hidden_dim, Gelu::kExact, p));
 }
 
 torch::Tensor RouteEncoderImpl::forward(const torch::Tensor& route_lanes) {
@@ -78,8 +79,7 @@ torch::Tensor TimestepEmbedderImpl::forward(const torch::Tensor& t) {
 
 // ---- DiT block ---------------------------------------------------------------------------------
 
-DiTBlockImpl::DiTBlockImpl(std::int64_t dim, std::int64_t heads, double dropout,
-                           double mlp_ratio) {
+DiTBlockImpl::DiTBlockImpl(std::int64_t dim, std::int64_t heads, double dropout, double mlp_ratio) {
   const auto hidden = static_cast<std::int64_t>(dim * mlp_ratio);
   norm1 = register_module("norm1", make_layer_norm(dim));
   attn = register_module("attn", MultiheadAttention(dim, heads, dropout));
@@ -143,8 +143,8 @@ DiTImpl::DiTImpl(const ModelConfig& c) : config(c) {
   agent_embedding = register_module("agent_embedding", torch::nn::Embedding(2, c.hidden_dim));
   preproj = register_module(
       "preproj", Mlp(c.output_dim(), c.preproj_hidden_dim, c.hidden_dim, Gelu::kExact, 0.0));
-  t_embedder = register_module("t_embedder",
-                               TimestepEmbedder(c.hidden_dim, c.frequency_embedding_size));
+  t_embedder =
+      register_module("t_embedder", TimestepEmbedder(c.hidden_dim, c.frequency_embedding_size));
   blocks = register_module("blocks", torch::nn::ModuleList());
   for (std::int64_t i = 0; i < c.decoder_depth; ++i) {
     blocks->push_back(DiTBlock(c.hidden_dim, c.num_heads, c.decoder_drop_path_rate, c.mlp_ratio));
@@ -171,9 +171,8 @@ DecoderContext DiTImpl::prepare(const torch::Tensor& encoding, const torch::Tens
                 "DiT::prepare: this model reads the ego state: ego_current_state must be [",
                 ctx.batch, ", 10]");
     ctx.route_encoding =
-        ctx.route_encoding +
-        ego_state_proj->forward(ego_current_state.slice(1, kEgoStateFirst,
-                                                        kEgoStateFirst + kEgoStateDims));
+        ctx.route_encoding + ego_state_proj->forward(ego_current_state.slice(
+                                 1, kEgoStateFirst, kEgoStateFirst + kEgoStateDims));
   }
   for (const auto& block : *blocks) {
     ctx.cross_kv.push_back(block->as<DiTBlockImpl>()->cross_attn->project_kv(encoding));

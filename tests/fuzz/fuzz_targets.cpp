@@ -223,8 +223,7 @@ const fs::path& scratch_dir() {
   static const fs::path dir = [] {
     const fs::path tmp = fs::temp_directory_path();
     remove_dead_scratch_dirs(tmp);
-    std::string tmpl =
-        (tmp / ("dplan_fuzz." + std::to_string(::getpid()) + ".XXXXXX")).string();
+    std::string tmpl = (tmp / ("dplan_fuzz." + std::to_string(::getpid()) + ".XXXXXX")).string();
     if (::mkdtemp(tmpl.data()) == nullptr) throw std::runtime_error("fuzz: mkdtemp failed");
     std::atexit([] {
       std::error_code ec;

@@ -18,10 +18,10 @@ struct ModelConfig {
   std::string name = "paper";
 
   // --- official args.json keys (train_predictor.py defaults) -------------------------------
-  std::int64_t hidden_dim = 192;  ///< D, token width of the encoder and the DiT
-  std::int64_t num_heads = 6;     ///< attention heads (D must divide)
-  std::int64_t encoder_depth = 3;  ///< Mixer depth of the agent/lane encoders AND fusion depth
-  std::int64_t decoder_depth = 3;  ///< DiT blocks
+  std::int64_t hidden_dim = 192;        ///< D, token width of the encoder and the DiT
+  std::int64_t num_heads = 6;           ///< attention heads (D must divide)
+  std::int64_t encoder_depth = 3;       ///< Mixer depth of the agent/lane encoders AND fusion depth
+  std::int64_t decoder_depth = 3;       ///< DiT blocks
   double encoder_drop_path_rate = 0.1;  ///< dropout/attention dropout/DropPath in the encoder
   double decoder_drop_path_rate = 0.1;  ///< attention dropout in the DiT blocks
   std::int64_t agent_num = 32;          ///< neighbour slots (tokens 0..31)
@@ -39,12 +39,12 @@ struct ModelConfig {
   std::int64_t predicted_neighbor_num = 10;
 
   // --- widths hard-coded in the official modules (kept as fields for the smaller configs) ----
-  std::int64_t mixer_tokens_dim = 64;     ///< agent/lane MixerBlock token width
-  std::int64_t mixer_channels_dim = 128;  ///< agent/lane MixerBlock channel width
-  std::int64_t route_tokens_dim = 32;     ///< RouteEncoder MixerBlock token width
-  std::int64_t route_channels_dim = 64;   ///< RouteEncoder MixerBlock channel width
-  std::int64_t preproj_hidden_dim = 512;  ///< DiT preproj Mlp hidden width
-  double mlp_ratio = 4.0;                 ///< fusion / DiT MLP hidden = D * mlp_ratio
+  std::int64_t mixer_tokens_dim = 64;           ///< agent/lane MixerBlock token width
+  std::int64_t mixer_channels_dim = 128;        ///< agent/lane MixerBlock channel width
+  std::int64_t route_tokens_dim = 32;           ///< RouteEncoder MixerBlock token width
+  std::int64_t route_channels_dim = 64;         ///< RouteEncoder MixerBlock channel width
+  std::int64_t preproj_hidden_dim = 512;        ///< DiT preproj Mlp hidden width
+  double mlp_ratio = 4.0;                       ///< fusion / DiT MLP hidden = D * mlp_ratio
   std::int64_t frequency_embedding_size = 256;  ///< timestep sinusoid width (cos half first)
 
   // --- dplan extension (not in the official model) ---------------------------------------------
@@ -60,9 +60,9 @@ struct ModelConfig {
   static std::vector<std::string> names();
 
   std::int64_t token_num() const { return agent_num + static_objects_num + lane_num; }  // 107
-  std::int64_t predicted_agents() const { return 1 + predicted_neighbor_num; }           // 11
-  std::int64_t state_len() const { return future_len + 1; }                              // 81
-  std::int64_t output_dim() const { return state_len() * 4; }                            // 324
+  std::int64_t predicted_agents() const { return 1 + predicted_neighbor_num; }          // 11
+  std::int64_t state_len() const { return future_len + 1; }                             // 81
+  std::int64_t output_dim() const { return state_len() * 4; }                           // 324
   std::int64_t mlp_hidden_dim() const { return static_cast<std::int64_t>(hidden_dim * mlp_ratio); }
 
   /// Throws dplan::ConfigError naming the offending field.

@@ -68,7 +68,8 @@ TEST(FuzzRegressions, EveryRegressionInputYieldsSuccessOrDataError) {
 // Scratch directories of fuzz processes that died (libFuzzer's _Exit skips the atexit cleanup)
 // are removed by the next process; a live process's, and anything not named like one, stay.
 TEST(FuzzRegressions, ScratchDirectoriesOfDeadProcessesAreRemoved) {
-  const fs::path root = fs::temp_directory_path() / ("dplan_scratch_test." + std::to_string(::getpid()));
+  const fs::path root =
+      fs::temp_directory_path() / ("dplan_scratch_test." + std::to_string(::getpid()));
   fs::remove_all(root);
   fs::create_directories(root);
   const pid_t child = ::fork();

@@ -163,8 +163,9 @@ TEST(Initialization, FollowsTheOfficialCode) {
   const auto& qkv = p.at("encoder.encoder.fusion.blocks.0.attn.in_proj_weight");
   EXPECT_LE(qkv.abs().max().item<double>(), std::sqrt(6.0 / (qkv.size(0) + qkv.size(1))));
   // N(0, 0.02) overrides.
-  for (const char* k : {"encoder.encoder.pos_emb.weight", "decoder.decoder.dit.t_embedder.mlp.0.weight",
-                        "decoder.decoder.dit.agent_embedding.weight"}) {
+  for (const char* k :
+       {"encoder.encoder.pos_emb.weight", "decoder.decoder.dit.t_embedder.mlp.0.weight",
+        "decoder.decoder.dit.agent_embedding.weight"}) {
     const double sd = p.at(k).std().item<double>();
     EXPECT_NEAR(sd, 0.02, 0.008) << k;
   }
@@ -199,9 +200,11 @@ TEST(Encoder, InvalidItemsGetZeroEncodingsAndTheOfficialPositions) {
   EXPECT_TRUE(torch::all(n.encoding[0].slice(0, 8) == 0).item<bool>());
   EXPECT_GT(n.encoding[0][0].abs().sum().item<double>(), 0);
   // Neighbour position: (x, y, cos, sin) of the current frame, then [1, 0, 0].
-  EXPECT_TRUE(torch::equal(n.pos[0][0].slice(0, 0, 4), in.neighbor_agents_past[0][0][-1].slice(0, 0, 4)));
+  EXPECT_TRUE(
+      torch::equal(n.pos[0][0].slice(0, 0, 4), in.neighbor_agents_past[0][0][-1].slice(0, 0, 4)));
   EXPECT_TRUE(torch::equal(n.pos[0][0].slice(0, 4), torch::tensor({1.0f, 0.0f, 0.0f})));
-  auto l = m->encoder()->lane_encoder->forward(in.lanes, in.lanes_speed_limit, in.lanes_has_speed_limit);
+  auto l =
+      m->encoder()->lane_encoder->forward(in.lanes, in.lanes_speed_limit, in.lanes_has_speed_limit);
   EXPECT_EQ(l.mask.logical_not().sum().item<int>(), 11);
   EXPECT_TRUE(torch::equal(l.pos[0][0].slice(0, 4), torch::tensor({0.0f, 0.0f, 1.0f})));
   auto mid = in.lanes[0][0][cfg.lane_len / 2];
@@ -231,7 +234,8 @@ TEST(Encoder, LaneSpeedLimitSwitchesToTheLearnedUnknownVector) {
   auto later = in.lanes.clone();
   later.select(2, 5).slice(-1, 8, 12).fill_(0.0);
   later.select(2, 5)[0][0][8] = 1.0;  // a different light on a later point
-  EXPECT_TRUE(torch::equal(lanes->forward(later, in.lanes_speed_limit, in.lanes_has_speed_limit).encoding, a));
+  EXPECT_TRUE(torch::equal(
+      lanes->forward(later, in.lanes_speed_limit, in.lanes_has_speed_limit).encoding, a));
 }
 
 TEST(Encoder, CompactFusionEqualsTheFullComputation) {
@@ -243,8 +247,8 @@ TEST(Encoder, CompactFusionEqualsTheFullComputation) {
   // Scene with token 0 valid, and one where token 0 is padded (its key stays unmasked).
   for (auto scene : {SyntheticScene{9, 2, 30, 4, 5}, SyntheticScene{0, 1, 12, 2, -1}}) {
     auto in = normalized_scene(cfg, scene, 11);
-    auto single = m->encode(in).encoding;                          // B == 1: compact path
-    auto pair = m->encode(test::concat(in, in)).encoding;          // B == 2: full path
+    auto single = m->encode(in).encoding;                  // B == 1: compact path
+    auto pair = m->encode(test::concat(in, in)).encoding;  // B == 2: full path
     EXPECT_TRUE(all_close(single[0], pair[0], 2e-5, 1e-5));
     // Two copies of one scene in one batch agree up to rounding: their rows sit at different
     // offsets of the batched GEMMs, whose edge kernels may accumulate in another order.
@@ -268,7 +272,8 @@ TEST(Decoder, MissingResidualsAndCrossAttentionWithoutMask) {
   auto kv = block->cross_attn->project_kv(ctx);
   auto mod = torch::randn({1, 6 * cfg.hidden_dim});
   auto mask = torch::zeros({1, 11}, torch::kBool);
-  EXPECT_TRUE(all_close(block->forward(x1, kv, mod, mask), block->forward(x2, kv, mod, mask), 1e-6));
+  EXPECT_TRUE(
+      all_close(block->forward(x1, kv, mod, mask), block->forward(x2, kv, mod, mask), 1e-6));
 }
 
 TEST(Decoder, MaskedNeighboursDoNotInfluenceTheOthers) {
@@ -277,7 +282,8 @@ TEST(Decoder, MaskedNeighboursDoNotInfluenceTheOthers) {
   randomize_weights(*m, 6);
   m->eval();
   torch::NoGradGuard g;
-  auto in = normalized_scene(cfg, SyntheticScene{6, 2, 20, 3, 2}, 7);  // neighbours 2 and 7..9 missing
+  auto in =
+      normalized_scene(cfg, SyntheticScene{6, 2, 20, 3, 2}, 7);  // neighbours 2 and 7..9 missing
   auto enc = m->encode(in);
   auto x = torch::randn({1, 11, 81, 4});
   auto t = torch::full({1}, 0.4);
@@ -396,8 +402,8 @@ TEST(LinearKernel, MatchesAtenForEveryRowCountAndTail) {
   for (std::int64_t n : {1, 7, 16, 33, 192, 324}) {
     auto w = torch::randn({n, 37}, gen), b = torch::randn({n}, gen);
     detail::LinearKernel k;
-    for (std::int64_t rows = 1; rows <= std::min<std::int64_t>(detail::LinearKernel::max_rows(), 200);
-         rows += 5) {
+    for (std::int64_t rows = 1;
+         rows <= std::min<std::int64_t>(detail::LinearKernel::max_rows(), 200); rows += 5) {
       auto x = torch::randn({rows, 37}, gen);
       EXPECT_TRUE(all_close(k.run(x, w, b), at::linear(x, w, b), 2e-5, 1e-5)) << n << " " << rows;
       EXPECT_TRUE(all_close(k.run(x, w, {}), at::linear(x, w), 2e-5, 1e-5));
@@ -422,8 +428,8 @@ TEST(LinearKernel, TokenMixingMatchesAten) {
           << m << " " << r;
       EXPECT_TRUE(all_close(k.run_rows(w, x, {}), torch::mm(w, x), 2e-5, 1e-5));
       auto wide = torch::randn({21, r + 7}, gen).slice(1, 3, 3 + r);
-      EXPECT_TRUE(all_close(k.run_rows(w, wide, b), torch::addmm(b.unsqueeze(1), w, wide), 2e-5,
-                            1e-5));
+      EXPECT_TRUE(
+          all_close(k.run_rows(w, wide, b), torch::addmm(b.unsqueeze(1), w, wide), 2e-5, 1e-5));
     }
   }
 }
