@@ -4,39 +4,45 @@
 #include <cmath>
 #include <map>
 #include <mutex>
-#include <tuple>
+#include <utility>
 
 #include "dplan/core/error.hpp"
 #include "dplan/guidance/energies.hpp"
-#include "dplan/metrics/savgol.hpp"
 #include "guidance/detail/boxes.hpp"
 
 namespace dplan::guidance {
 
 namespace {
 
-// scipy.signal.savgol_filter (mode 'interp') is linear in its input: its [n, n] matrix, column
-// i the filter of the unit vector e_i. Cached per (n, window, order, deriv, dt).
-torch::Tensor savgol_matrix(std::int64_t n, int window, int order, int deriv, double dt) {
-  using Key = std::tuple<std::int64_t, int, int, int, double>;
+// Finite-difference operators on n points, cached per (n, dt): `accel` the central second
+// difference / dt^2 (rows 1 .. n-2; the end rows are 0), `jerk` the forward difference / dt of
+// those accelerations (rows 1 .. n-3).
+struct Differences {
+  torch::Tensor accel, jerk;
+};
+
+Differences differences(std::int64_t n, double dt) {
   static std::mutex mutex;
-  static std::map<Key, torch::Tensor> cache;
-  const Key key{n, window, order, deriv, dt};
+  static std::map<std::pair<std::int64_t, double>, Differences> cache;
+  const auto key = std::make_pair(n, dt);
   std::lock_guard<std::mutex> lock(mutex);
   if (auto it = cache.find(key); it != cache.end()) return it->second;
-  const int w = static_cast<int>(std::min<std::int64_t>(window, n));
-  const int o = std::min(order, w - 1);
-  auto m = torch::zeros({n, n}, torch::kDouble);
-  auto acc = m.accessor<double, 2>();
-  std::vector<double> e(static_cast<std::size_t>(n), 0.0);
-  for (std::int64_t i = 0; i < n; ++i) {
-    e[static_cast<std::size_t>(i)] = 1.0;
-    const auto col = metrics::savgol_filter(e, w, o, deriv, dt);
-    for (std::int64_t j = 0; j < n; ++j) acc[j][i] = col[static_cast<std::size_t>(j)];
-    e[static_cast<std::size_t>(i)] = 0.0;
+  auto a = torch::zeros({n, n}, torch::kDouble);
+  auto j = torch::zeros({n, n}, torch::kDouble);
+  auto aa = a.accessor<double, 2>();
+  auto ja = j.accessor<double, 2>();
+  for (std::int64_t i = 1; i + 1 < n; ++i) {
+    aa[i][i - 1] = 1.0 / (dt * dt);
+    aa[i][i] = -2.0 / (dt * dt);
+    aa[i][i + 1] = 1.0 / (dt * dt);
   }
-  cache.emplace(key, m);
-  return m;
+  for (std::int64_t i = 1; i + 2 < n; ++i) {
+    ja[i][i] = -1.0 / dt;
+    ja[i][i + 1] = 1.0 / dt;
+  }
+  Differences d{a, j};
+  cache.emplace(key, d);
+  return d;
 }
 
 // m [n, n] applied along dim 1 of x [R, n, C] (or [R, n]).
@@ -57,6 +63,12 @@ void ComfortConfig::validate() const {
     throw ConfigError("comfort", "a_lat_max", "must be finite and >= 0");
   if (!(std::isfinite(lat_weight) && lat_weight >= 0.0))
     throw ConfigError("comfort", "lat_weight", "must be finite and >= 0");
+  if (!(std::isfinite(a_lon_min_mps2) && a_lon_min_mps2 <= 0.0))
+    throw ConfigError("comfort", "a_lon_min", "must be finite and <= 0");
+  if (!(std::isfinite(a_lon_max_mps2) && a_lon_max_mps2 >= 0.0))
+    throw ConfigError("comfort", "a_lon_max", "must be finite and >= 0");
+  if (!(std::isfinite(lon_accel_weight) && lon_accel_weight >= 0.0))
+    throw ConfigError("comfort", "lon_accel_weight", "must be finite and >= 0");
   if (!(std::isfinite(dt_s) && dt_s > 0.0)) throw ConfigError("comfort", "dt", "must be > 0");
 }
 
@@ -67,31 +79,118 @@ std::string ComfortEnergy::to_string() const {
                      config_.a_lat_max_mps2, config_.lat_weight);
 }
 
-ComfortEnergy::Signals ComfortEnergy::signals(const torch::Tensor& ego) const {
+ComfortEnergy::Signals ComfortEnergy::signals(const torch::Tensor& ego,
+                                              const torch::Tensor& motion) const {
+  const auto op = operators(ego, motion);
+  auto accel = apply(op.accel, op.xy);  // [R, n, 2]
+  auto a_lon = (accel * op.u).sum(-1);
+  auto a_lat = (accel * op.nrm).sum(-1);
+  auto jerk = apply(op.jerk_of_lon_accel, a_lon.unsqueeze(-1)).squeeze(-1);
+  return {jerk, a_lat, a_lon};
+}
+
+ComfortEnergy::Operators ComfortEnergy::operators(const torch::Tensor& ego,
+                                                  const torch::Tensor& motion) const {
   const double dt = config_.dt_s;
   auto origin = torch::zeros({ego.size(0), 1, 4}, ego.options());
   origin.select(-1, 2).fill_(1.0);
-  auto path = torch::cat({origin, ego}, 1);  // [R, n, 4], n = T + 1
+  std::vector<torch::Tensor> parts;
+  if (motion.defined()) {
+    TORCH_CHECK(motion.dim() == 2 && motion.size(0) == ego.size(0) && motion.size(1) == 4,
+                "comfort energy: the ego motion must be [", ego.size(0), ", 4], got ",
+                motion.sizes());
+    // The ego 0.2 s and 0.1 s ago at its current velocity and acceleration (ego frame):
+    // p(-tau) = -v tau + a tau^2 / 2, heading as now.
+    auto m = motion.to(ego.options()).detach();
+    for (const double tau : {2.0 * dt, dt}) {
+      auto p = origin.clone();
+      p.select(1, 0).slice(-1, 0, 2).copy_(-tau * m.slice(1, 0, 2) +
+                                           0.5 * tau * tau * m.slice(1, 2, 4));
+      parts.push_back(p);
+    }
+  }
+  parts.push_back(origin);
+  parts.push_back(ego);
+  auto path = torch::cat(parts, 1);  // [R, n, 4], n = T + held
   const auto n = path.size(1);
-  auto xy = path.slice(-1, 0, 2);
-  auto u = detail::unit(path.slice(-1, 2, 4));
-  auto nrm = torch::stack({-u.select(-1, 1), u.select(-1, 0)}, -1);
-  auto accel = apply(savgol_matrix(n, 5, 2, 2, dt), xy);  // [R, n, 2]
-  auto a_lon = (accel * u).sum(-1);
-  auto a_lat = (accel * nrm).sum(-1);
-  // nuPlan's extract_ego_jerk: the acceleration smoothed (window 8), then d/dt (window 15).
-  auto a_smooth = apply(savgol_matrix(n, 8, 2, 0, dt), a_lon.unsqueeze(-1));
-  auto jerk = apply(savgol_matrix(n, 15, 2, 1, dt), a_smooth).squeeze(-1);
-  return {jerk, a_lat};
+  Operators op;
+  op.held = static_cast<std::int64_t>(parts.size()) - 1;
+  op.xy = path.slice(-1, 0, 2);
+  op.u = detail::unit(path.slice(-1, 2, 4));
+  op.nrm = torch::stack({-op.u.select(-1, 1), op.u.select(-1, 0)}, -1);
+  const auto d = differences(n, dt);
+  op.accel = d.accel.to(ego.options());
+  op.jerk_of_lon_accel = d.jerk.to(ego.options());
+  return op;
+}
+
+torch::Tensor ComfortEnergy::gauss_newton_step(const torch::Tensor& ego_in,
+                                               const torch::Tensor& motion) const {
+  TORCH_CHECK(ego_in.dim() == 3 && ego_in.size(2) == 4 && ego_in.size(1) >= 1,
+              "comfort gauss_newton_step: ego must be [R, T, 4], got ", ego_in.sizes());
+  torch::NoGradGuard no_grad;
+  const auto ego = ego_in.detach().to(torch::kDouble);
+  const auto r = ego.size(0), t = ego.size(1);
+  const auto op = operators(ego, motion);
+  const auto s = signals(ego, motion);
+  auto signed_excess = [](const torch::Tensor& v, double bound) {
+    return torch::relu(v - bound) - torch::relu(-v - bound);
+  };
+  // Rows (headings fixed): d jerk_i / d (x_m, y_m) = sum_k G_ik A_km u_k, d a_lat_i = A_im n_i,
+  // d a_lon_i = A_im u_i.
+  std::vector<torch::Tensor> jac{
+      torch::einsum("ik,km,rkc->rimc", {op.jerk_of_lon_accel, op.accel, op.u})};
+  std::vector<torch::Tensor> res{signed_excess(s.lon_jerk, config_.j_max_mps3)};
+  if (config_.lat_weight > 0.0) {
+    const double w = std::sqrt(config_.lat_weight);
+    jac.push_back(w * op.accel.unsqueeze(0).unsqueeze(-1) * op.nrm.unsqueeze(2));
+    res.push_back(w * signed_excess(s.lat_accel, config_.a_lat_max_mps2));
+  }
+  if (config_.lon_accel_weight > 0.0) {
+    const double w = std::sqrt(config_.lon_accel_weight);
+    jac.push_back(w * op.accel.unsqueeze(0).unsqueeze(-1) * op.u.unsqueeze(2));
+    res.push_back(w * (torch::relu(s.lon_accel - config_.a_lon_max_mps2) -
+                       torch::relu(config_.a_lon_min_mps2 - s.lon_accel)));
+  }
+  auto jp = torch::cat(jac, 1).slice(2, op.held);  // [R, rows, T, 2]: the held points drop
+  auto e = torch::cat(res, 1);                     // [R, rows]
+  if (e.ne(0.0).sum().item<std::int64_t>() == 0) return torch::zeros({r, t, 2}, ego_in.options());
+  // Weighted least squares over every signal: those beyond their bound onto it, those within
+  // held where they are (weight kHold). Solving only for the violating ones (the least change
+  // that fixes them) moved single points and pushed their neighbours' jerk far out (measured:
+  // the energy of a hard brake 105 -> 198); holding the others gives a smooth, earlier brake
+  // (105 -> 0.002 in one step).
+  constexpr double kHold = 0.3;
+  const auto w = torch::where(e.ne(0.0), torch::ones_like(e), torch::full_like(e, kHold));
+  auto jw = (jp * w.unsqueeze(-1).unsqueeze(-1)).reshape({r, jp.size(1), 2 * t});
+  auto rw = e * w;
+  auto h = torch::matmul(jw.transpose(1, 2), jw);                                 // [R, 2T, 2T]
+  auto ridge = 1e-9 * std::get<0>(h.diagonal(0, 1, 2).max(-1)).clamp_min(1e-30);  // per row
+  h = h + ridge.view({r, 1, 1}) * torch::eye(2 * t, h.options()).unsqueeze(0);
+  auto rhs = torch::matmul(jw.transpose(1, 2), rw.unsqueeze(-1));  // [R, 2T, 1]
+  auto dp = -torch::linalg_solve(h, rhs).reshape({r, t, 2});
+  return dp.to(ego_in.options());
 }
 
 torch::Tensor ComfortEnergy::evaluate(const EnergyInput& in) const {
-  const auto s = signals(in.ego);
+  const torch::Tensor motion =
+      config_.use_ego_motion && in.scene != nullptr ? in.scene->ego_motion : torch::Tensor();
+  const auto s = signals(in.ego, motion);
   auto e = excess_sq(s.lon_jerk, config_.j_max_mps3).mean(1);
   if (config_.lat_weight > 0.0) {
     e = e + config_.lat_weight * excess_sq(s.lat_accel, config_.a_lat_max_mps2).mean(1);
   }
-  return e;
+  if (config_.lon_accel_weight > 0.0) {
+    e = e + config_.lon_accel_weight * (torch::relu(s.lon_accel - config_.a_lon_max_mps2).pow(2) +
+                                        torch::relu(config_.a_lon_min_mps2 - s.lon_accel).pow(2))
+                                           .mean(1);
+  }
+  if (!in.newton_metric.defined()) return e;
+  // The value stays the energy; the gradient with respect to the positions becomes
+  // -step / metric, so that guidance moves the plan along the Gauss-Newton step.
+  auto xy = in.ego.slice(-1, 0, 2);
+  auto d = (-gauss_newton_step(in.ego, motion) / in.newton_metric.to(in.ego.options())).detach();
+  return e.detach() + ((xy - xy.detach()) * d).sum({1, 2});
 }
 
 }  // namespace dplan::guidance

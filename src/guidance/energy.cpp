@@ -19,7 +19,7 @@ void SdfGrid::validate() const {
 }
 
 std::int64_t GuidanceScene::rows() const {
-  for (const auto* t : {&neighbor_size, &neighbor_valid, &sdf}) {
+  for (const auto* t : {&neighbor_size, &neighbor_valid, &sdf, &ego_motion}) {
     if (t->defined()) return t->size(0);
   }
   return 0;
@@ -29,7 +29,7 @@ GuidanceScene GuidanceScene::repeat_interleave(std::int64_t k) const {
   TORCH_CHECK(k >= 1, "GuidanceScene::repeat_interleave: k must be >= 1, got ", k);
   GuidanceScene out = *this;
   if (k == 1) return out;
-  for (auto* t : {&out.neighbor_size, &out.neighbor_valid, &out.sdf}) {
+  for (auto* t : {&out.neighbor_size, &out.neighbor_valid, &out.sdf, &out.ego_motion}) {
     if (t->defined()) *t = t->repeat_interleave(k, 0);
   }
   return out;
@@ -37,7 +37,7 @@ GuidanceScene GuidanceScene::repeat_interleave(std::int64_t k) const {
 
 GuidanceScene GuidanceScene::to(const torch::Device& device) const {
   GuidanceScene out = *this;
-  for (auto* t : {&out.neighbor_size, &out.neighbor_valid, &out.sdf}) {
+  for (auto* t : {&out.neighbor_size, &out.neighbor_valid, &out.sdf, &out.ego_motion}) {
     if (t->defined()) *t = t->to(device);
   }
   return out;

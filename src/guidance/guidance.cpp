@@ -175,15 +175,22 @@ model::GuidanceFn Guidance::hook(GuidanceScene scene,
       torch::NoGradGuard no_grad;
       x0 = s.denoise(s.x_t);
     }
+    const double factor = scale * s.sigma * s.sigma / s.alpha;
     // Straight through, pace energies take their gradient in acceleration space (their position
     // gradient sits at the last point, which the identity Jacobian would move alone); through
     // the network the denoiser's Jacobian spreads it.
     auto weighted = [&](const std::vector<const Term*>& ts, const torch::Tensor& x0n,
                         bool straight) {
       auto in = input_from_metres(s.state->inverse(x0n), s.agent_rows, kNeighbors, &sc, s.t);
+      // Energies with a Gauss-Newton step take min(1, f) of it, f = weight * scale * sigma^2 /
+      // alpha the factor the shift applies to their gradient (a full step at most: beyond it
+      // the step overshoots the bound). See EnergyInput::newton_metric.
+      const auto std_sq = s.state->std(x0n.size(1), x0n.options())[0][0].slice(0, 0, 2).pow(2);
       torch::Tensor e = torch::zeros({rows}, x0n.options());
       std::optional<EnergyInput> paced;  // acceleration-space gradient for pace energies
       for (const auto* t : ts) {
+        const double f = t->weight * factor;
+        in.newton_metric = std_sq * (f / std::min(1.0, f));
         if (straight && t->energy->acceleration_space()) {
           if (!paced) {
             paced = in;
@@ -212,14 +219,14 @@ model::GuidanceFn Guidance::hook(GuidanceScene scene,
       if (g.defined()) grad = grad + g;
     }
     torch::NoGradGuard no_grad;
-    auto shift = (scale * s.sigma * s.sigma / s.alpha) * grad.detach();
+    auto shift = factor * grad.detach();
     shift.select(2, 0).zero_();  // the current states are re-imposed anyway
     auto std = s.state->std(shift.size(1), shift.options()).unsqueeze(0);  // [1, P', 1, 4]
     auto shift_m = (shift * std).slice(-1, 0, 2).pow(2).sum(-1).sqrt();    // [R, P', 81]
     if (max_shift > 0.0) {
-      auto factor = (max_shift / shift_m.clamp_min(1e-12)).clamp_max(1.0).unsqueeze(-1);
-      shift = shift * factor;
-      shift_m = shift_m * factor.squeeze(-1);
+      auto clip = (max_shift / shift_m.clamp_min(1e-12)).clamp_max(1.0).unsqueeze(-1);
+      shift = shift * clip;
+      shift_m = shift_m * clip.squeeze(-1);
     }
     ev.energy = energy;
     ev.max_shift_m = shift_m.numel() ? shift_m.max().item<double>() : 0.0;
@@ -258,6 +265,10 @@ GuidanceScene scene_from_inputs(const model::ModelInputs& raw, std::int64_t neig
   s.neighbor_size =
       torch::stack({now.select(-1, 7), now.select(-1, 6)}, -1).detach();  // length, width
   s.neighbor_valid = now.slice(-1, 0, 4).ne(0).any(-1);
+  if (raw.ego_current_state.defined() && raw.ego_current_state.dim() == 2 &&
+      raw.ego_current_state.size(1) >= 8) {
+    s.ego_motion = raw.ego_current_state.slice(1, 4, 8).detach();  // vx, vy, ax, ay
+  }
   return s;
 }
 

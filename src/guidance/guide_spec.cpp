@@ -77,7 +77,9 @@ std::vector<std::string> energy_keys(const std::string& name) {
     return {"r", "inflation", "ego_length", "ego_width", "ego_rear_axle_to_center"};
   if (name == "collision-official") return {"inflation", "clip_distance", "surrogate_scale"};
   if (name == "speed") return {"v_low", "v_high"};
-  if (name == "comfort") return {"j_max", "a_lat_max", "lat_weight"};
+  if (name == "comfort")
+    return {"j_max",     "a_lat_max",        "lat_weight", "a_lon_min",
+            "a_lon_max", "lon_accel_weight", "motion"};
   if (name == "drivable")
     return {"omega_d", "cap", "resolution", "ego_length", "ego_width", "ego_rear_axle_to_center"};
   return {};
@@ -108,13 +110,16 @@ GuideSpec parse_guide_spec(const std::string& text) {
   // Default weights (and a mode) per energy, calibrated on the shipped model (docs/guidance.md):
   // the energies have different units and scales. The speed energy's gradient acts through the
   // mean over 80 points and needs the straight-through estimator (through the network the
-  // denoiser's prior pulls the pace back); the comfort energy, squared jerk excesses in the
-  // hundreds, overshoots beyond about 0.1.
+  // denoiser's prior pulls the pace back). The comfort energy moves the plan along its
+  // Gauss-Newton step, min(1, weight * scale * sigma^2 / alpha) of it: 1e4 takes the whole step
+  // at every evaluation of the default window down to t = 0.001 (through the network the
+  // denoiser undoes it).
   if (spec.name == "speed") {
     spec.weight = 1000.0;
     spec.mode = GuidanceMode::kStraightThrough;
   } else if (spec.name == "comfort") {
-    spec.weight = 0.1;
+    spec.weight = 1e4;
+    spec.mode = GuidanceMode::kStraightThrough;
   }
   std::set<std::string> seen;
   if (head.size() == 2) {
@@ -199,6 +204,12 @@ std::unique_ptr<Energy> make_energy(const GuideSpec& spec) {
       c.j_max_mps3 = get("j_max", c.j_max_mps3);
       c.a_lat_max_mps2 = get("a_lat_max", c.a_lat_max_mps2);
       c.lat_weight = get("lat_weight", c.lat_weight);
+      c.a_lon_min_mps2 = get("a_lon_min", c.a_lon_min_mps2);
+      c.a_lon_max_mps2 = get("a_lon_max", c.a_lon_max_mps2);
+      c.lon_accel_weight = get("lon_accel_weight", c.lon_accel_weight);
+      const double motion = get("motion", c.use_ego_motion ? 1.0 : 0.0);
+      if (motion != 0.0 && motion != 1.0) throw ConfigError("comfort", "motion", "must be 0 or 1");
+      c.use_ego_motion = motion == 1.0;
       return std::make_unique<ComfortEnergy>(c);
     }
     if (spec.name == "drivable") {

@@ -89,9 +89,15 @@ class SpeedEnergy final : public Energy {
 /// 2); E = mean over steps of max(|j_lon| - j_max, 0)^2 + mean of max(|a_lat| - a_lat_max, 0)^2.
 /// Only the excess over each bound counts.
 struct ComfortConfig {
-  double j_max_mps3 = 4.13;      ///< nuPlan's max_abs_lon_jerk
-  double a_lat_max_mps2 = 4.89;  ///< nuPlan's max_abs_lat_accel
-  double lat_weight = 1.0;       ///< weight of the lateral term (0: jerk only)
+  double j_max_mps3 = 4.13;       ///< nuPlan's max_abs_lon_jerk
+  double a_lat_max_mps2 = 4.89;   ///< nuPlan's max_abs_lat_accel
+  double lat_weight = 1.0;        ///< weight of the lateral term (0: jerk only)
+  double a_lon_min_mps2 = -4.05;  ///< nuPlan's min_lon_accel
+  double a_lon_max_mps2 = 2.40;   ///< nuPlan's max_lon_accel
+  double lon_accel_weight = 1.0;  ///< weight of the longitudinal acceleration term (0: off)
+  /// Judge the plan's start against the ego's current velocity and acceleration (scene
+  /// ego_motion) instead of the current pose alone.
+  bool use_ego_motion = false;
   double dt_s = 0.1;
 
   void validate() const;
@@ -107,11 +113,31 @@ class ComfortEnergy final : public Energy {
   struct Signals {
     torch::Tensor lon_jerk;   ///< [R, T + 1] m/s^3
     torch::Tensor lat_accel;  ///< [R, T + 1] m/s^2
+    torch::Tensor lon_accel;  ///< [R, T + 1] m/s^2
   };
-  /// The signals the energy bounds, for the current pose and the T plan poses.
-  Signals signals(const torch::Tensor& ego) const;
+  /// The signals the energy bounds, for the current pose and the T plan poses ([R, T + 1]);
+  /// with the ego's current motion `motion` [R, 4] (vx, vy, ax, ay, ego frame) also for the two
+  /// points before it that this motion implies ([R, T + 3]), so that the plan's start is judged
+  /// against how the ego moves now.
+  Signals signals(const torch::Tensor& ego, const torch::Tensor& motion = {}) const;
+
+  /// [R, T, 2] the Gauss-Newton step of the plan's positions, metres (headings and the current
+  /// pose held): the signals are linear in the positions for fixed headings, and the step is
+  /// the least-squares solution that puts every signal now beyond its bound onto it while
+  /// holding the others where they are (weight 0.3). Zero where the plan is comfortable.
+  /// Guidance moves the plan along it (see EnergyInput::newton_metric): the energy's own
+  /// gradient is the excess differentiated three times, so stiff that any fixed gradient step
+  /// large enough to matter diverges (measured: comfort energy 28 -> 45 at weight 0.1).
+  torch::Tensor gauss_newton_step(const torch::Tensor& ego, const torch::Tensor& motion = {}) const;
 
  private:
+  struct Operators {
+    torch::Tensor xy, u, nrm;         ///< [R, n, 2] positions, heading unit vectors, normals
+    torch::Tensor accel;              ///< [n, n] central second differences / dt^2
+    torch::Tensor jerk_of_lon_accel;  ///< [n, n] forward first differences / dt
+    std::int64_t held = 1;            ///< leading points that are not the plan's
+  };
+  Operators operators(const torch::Tensor& ego, const torch::Tensor& motion) const;
   torch::Tensor evaluate(const EnergyInput& input) const override;
   ComfortConfig config_;
 };

@@ -33,7 +33,10 @@ struct GuidanceScene {
   torch::Tensor neighbor_size;   ///< [R, N, 2] length, width of the neighbours now, metres
   torch::Tensor neighbor_valid;  ///< [R, N] bool: the neighbour is present now
   torch::Tensor sdf;  ///< [R, H, W] signed distance to the drivable area, metres, > 0 outside
-  SdfGrid grid;       ///< geometry of `sdf`
+  /// [R, 4] the ego's velocity and acceleration now (vx, vy, ax, ay, ego frame, m/s and
+  /// m/s^2): where the comfort energy's plan starts from. Undefined: from the current pose only.
+  torch::Tensor ego_motion;
+  SdfGrid grid;  ///< geometry of `sdf`
 
   /// Rows (the first dimension of whichever tensor is defined; 0 if none).
   std::int64_t rows() const;
@@ -52,6 +55,13 @@ struct EnergyInput {
   const GuidanceScene* scene = nullptr;
   /// Diffusion time of the estimate the plan comes from (0 for a final sample).
   double t = 0.0;
+  /// Set by guidance: [2] per-metre divisors of x and y. Energies with a Gauss-Newton step
+  /// (comfort) then keep their value but hand back -step / newton_metric as their gradient
+  /// with respect to the positions; guidance sets it to std^2 f / min(1, f) (std: the ego
+  /// plan's x, y standard deviations of the normalized space; f = weight * scale * sigma^2 /
+  /// alpha, the factor of its shift), so the shift is min(1, f) times the step in metres.
+  /// Undefined: every energy gives its true gradient.
+  torch::Tensor newton_metric = {};
 };
 
 /// Psi(x) = e^x - x - 1: the paper's barrier e^x - x less its constant, so that Psi(0) = 0 and

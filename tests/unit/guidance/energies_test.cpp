@@ -13,6 +13,7 @@
 #include "dplan/core/error.hpp"
 #include "dplan/guidance/drivable_sdf.hpp"
 #include "guidance/detail/boxes.hpp"
+#include "unit/model/model_test_util.hpp"
 
 namespace dplan::guidance {
 namespace {
@@ -277,6 +278,102 @@ TEST(ComfortEnergy, GradientMatchesFiniteDifferences) {
   EnergyInput in{ego, {}, nullptr, 0.0};
   ASSERT_GT(e(in).item<double>(), 0.0);
   EXPECT_LT(gradient_error(e, in), 1e-6);
+}
+
+// A plan along x at 10 m/s that brakes at 8 m/s^2 from 2 s (a_lon and jerk beyond nuPlan's bounds).
+torch::Tensor braking_plan() {
+  auto k = torch::arange(1, 81, kDouble) * 0.1;
+  auto v = torch::where(k < 2.0, torch::full_like(k, 10.0),
+                        torch::clamp_min(10.0 - 8.0 * (k - 2.0), 0.0));
+  auto x = torch::cumsum(v * 0.1, 0);
+  return torch::stack({x, torch::zeros_like(x), torch::ones_like(x), torch::zeros_like(x)}, -1)
+      .unsqueeze(0);
+}
+
+TEST(ComfortEnergy, TheLongitudinalAccelerationHasNuPlansAsymmetricBounds) {
+  ComfortConfig cfg;
+  cfg.j_max_mps3 = 1e3;  // jerk out of the way
+  auto k = torch::arange(1, 81, kDouble) * 0.1;
+  auto plan = [&](double a) {
+    auto x = 5.0 * k + 0.5 * a * k * k;
+    return torch::stack({x, torch::zeros_like(x), torch::ones_like(x), torch::zeros_like(x)}, -1)
+        .unsqueeze(0);
+  };
+  // Constant accelerations (x stays increasing over 8 s for both): -3 and 2 are inside
+  // [-4.05, 2.40]; 3 is above it by 0.6 on every interior step.
+  ComfortEnergy e(cfg);
+  EXPECT_LT(e({plan(2.0), {}, nullptr, 0.0}).item<double>(), 1e-18);
+  EXPECT_LT(e({plan(-0.6), {}, nullptr, 0.0}).item<double>(), 1e-18);
+  const double above = e({plan(3.0), {}, nullptr, 0.0}).item<double>();
+  EXPECT_NEAR(above, 0.36 * 79.0 / 81.0, 1e-6);  // 79 interior rows of 81
+  cfg.lon_accel_weight = 0.0;
+  EXPECT_LT(ComfortEnergy(cfg)({plan(3.0), {}, nullptr, 0.0}).item<double>(), 1e-18);
+}
+
+// Guidance moves the plan along the Gauss-Newton step: here the signals are linear in the
+// points, so one step puts every violating signal on its bound; a few bring the energy to 0.
+TEST(ComfortEnergy, TheGaussNewtonStepRemovesTheViolationsAndIsZeroWhereComfortable) {
+  ComfortEnergy e(ComfortConfig{});
+  auto ego = braking_plan();
+  EnergyInput in{ego, {}, nullptr, 0.0};
+  const double before = e(in).item<double>();
+  ASSERT_GT(before, 1.0);
+  auto p = ego.clone();
+  std::vector<double> after;
+  for (int i = 0; i < 4; ++i) {
+    auto step = e.gauss_newton_step(p);
+    ASSERT_EQ(step.sizes(), (std::vector<std::int64_t>{1, 80, 2}));
+    p.slice(-1, 0, 2) += step;
+    after.push_back(e({p, {}, nullptr, 0.0}).item<double>());
+  }
+  EXPECT_LT(after[0], 0.05 * before);
+  EXPECT_LT(after[3], 1e-6 * before);
+  // Headings are held and the brake becomes a smooth, earlier one: the speed falls step by step
+  // within the acceleration bound, and no point moves by more than a few metres.
+  EXPECT_TRUE(torch::equal(p.slice(-1, 2), ego.slice(-1, 2)));
+  auto x = torch::cat({torch::zeros({1}, kDouble), p[0].select(-1, 0)});
+  auto v = (x.slice(0, 1) - x.slice(0, 0, -1)) / 0.1;
+  auto dv = v.slice(0, 1) - v.slice(0, 0, -1);
+  EXPECT_LT(dv.max().item<double>(), 1e-6);
+  EXPECT_GT(dv.min().item<double>(), -0.1 * 4.05 - 1e-6);
+  EXPECT_LT((p - ego).abs().max().item<double>(), 5.0);
+  // Comfortable plans do not move.
+  EXPECT_EQ(e.gauss_newton_step(straight_plan(12.0)).abs().max().item<double>(), 0.0);
+}
+
+TEST(ComfortEnergy, WithNewtonMetricTheValueStaysAndTheGradientIsTheScaledStep) {
+  ComfortEnergy e(ComfortConfig{});
+  auto ego = braking_plan().requires_grad_(true);
+  EnergyInput in{ego, {}, nullptr, 0.0};
+  const double value = e(in).item<double>();
+  in.newton_metric = torch::tensor({4.0, 0.25}, kDouble);
+  auto v = e(in);
+  EXPECT_NEAR(v.item<double>(), value, 1e-12 * value);
+  auto g = torch::autograd::grad({v.sum()}, {ego})[0];
+  auto step = e.gauss_newton_step(ego.detach());
+  EXPECT_TRUE(test::all_close(g.slice(-1, 0, 2), -step / in.newton_metric, 1e-12, 1e-12));
+  EXPECT_EQ(g.slice(-1, 2).abs().max().item<double>(), 0.0);
+}
+
+TEST(ComfortEnergy, WithTheEgoMotionThePlanStartIsJudgedAgainstTheCurrentVelocity) {
+  ComfortConfig cfg;
+  cfg.use_ego_motion = true;
+  ComfortEnergy e(cfg);
+  GuidanceScene moving;
+  moving.ego_motion = torch::tensor({{10.0, 0.0, 0.0, 0.0}}, kDouble);  // 10 m/s now
+  GuidanceScene still;
+  still.ego_motion = torch::zeros({1, 4}, kDouble);
+  // Continuing at 10 m/s is comfortable for a moving ego, and a jolt for a standing one.
+  EXPECT_LT(e({straight_plan(10.0), {}, &moving, 0.0}).item<double>(), 1e-18);
+  EXPECT_GT(e({straight_plan(10.0), {}, &still, 0.0}).item<double>(), 1.0);
+  // Without the motion (or with use_ego_motion off) only the current pose counts.
+  EXPECT_LT(e({straight_plan(10.0), {}, nullptr, 0.0}).item<double>(), 1e-18);
+  EXPECT_LT(ComfortEnergy(ComfortConfig{})({straight_plan(10.0), {}, &still, 0.0}).item<double>(),
+            1e-18);
+  EXPECT_EQ(e.signals(straight_plan(10.0), moving.ego_motion).lon_jerk.size(1), 83);
+  // The step from standing still starts the plan gently: its first 0.1 s shrinks.
+  auto step = e.gauss_newton_step(straight_plan(10.0), still.ego_motion);
+  EXPECT_LT(step[0][0][0].item<double>(), -0.5);
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -30,11 +30,12 @@ TEST(GuideSpec, ParsesNamesWeightsParametersWindowsAndModes) {
   EXPECT_DOUBLE_EQ(s.params.at("v_low"), 10.0);
   EXPECT_DOUBLE_EQ(s.params.at("v_high"), 14.0);
   EXPECT_FALSE(s.t_max.has_value());
-  // Calibrated per-energy defaults: comfort 0.1; speed 1000, straight through.
+  // Per-energy defaults: comfort 1e4 (the whole Gauss-Newton step), speed 1000, both straight
+  // through.
   auto c = parse_guide_spec("comfort");
-  EXPECT_DOUBLE_EQ(c.weight, 0.1);
+  EXPECT_DOUBLE_EQ(c.weight, 1e4);
   EXPECT_TRUE(c.params.empty());
-  EXPECT_FALSE(c.mode.has_value());
+  EXPECT_EQ(*c.mode, GuidanceMode::kStraightThrough);
   auto v = parse_guide_spec("speed");
   EXPECT_DOUBLE_EQ(v.weight, 1000.0);
   EXPECT_EQ(*v.mode, GuidanceMode::kStraightThrough);
