@@ -44,6 +44,8 @@ done
 # The combinations, non-reactive.
 nr=non-reactive
 run collision-official $nr --planner diffusion --guide collision-official
+run comfort $nr --planner diffusion --guide comfort
+run comfort-motion $nr --planner diffusion --guide comfort,motion=1
 run collision+comfort $nr --planner diffusion --guide collision --guide comfort
 run collision+drivable $nr --planner diffusion --guide collision --guide drivable
 run all-four $nr --planner diffusion --guide collision --guide drivable --guide comfort \
@@ -78,8 +80,8 @@ table() {  # table MODE NAME...
 }
 echo "### non-reactive"
 echo
-table $nr pdm-closed unguided collision collision-official collision+comfort collision+drivable \
-  all-four refine
+table $nr pdm-closed unguided collision collision-official comfort comfort-motion \
+  collision+comfort collision+drivable all-four refine
 for mode in $MODES; do
   [ "$mode" = $nr ] && continue
   echo

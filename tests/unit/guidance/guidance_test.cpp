@@ -331,6 +331,25 @@ TEST_F(NetFixture, GuidedPlansWithKSamplesAndTwoScenesMatchSeparatePlans) {
   EXPECT_GT(test::max_abs_diff(u.prediction, s.prediction), 1e-4);
 }
 
+TEST_F(NetFixture, TheSceneCarriesTheEgoMotionForComfortAndItChangesTheGuidedPlan) {
+  auto r0 = raw(8);
+  r0.ego_current_state.slice(1, 4, 8).copy_(torch::tensor({{6.0, 0.0, -1.0, 0.0}}));
+  const auto scene = scene_from_inputs(r0);
+  ASSERT_TRUE(scene.ego_motion.defined());
+  EXPECT_TRUE(torch::equal(scene.ego_motion, r0.ego_current_state.slice(1, 4, 8)));
+  // With motion=1 the comfort step starts the plan from the ego's motion: another plan than
+  // from the pose alone, from the same noise.
+  auto in = norm.observation.apply(r0);
+  auto noise = torch::randn({1, 11, 80, 4}, model::make_generator(9));
+  auto plan_with = [&](const char* spec) {
+    Guidance g(GuidanceConfig::from_specs({spec}));
+    model::PlanOptions opt;
+    opt.guidance = g.hook(scene);
+    return model::plan_with_noise(net, norm.state, in, opt, noise).prediction;
+  };
+  EXPECT_GT(test::max_abs_diff(plan_with("comfort,motion=1"), plan_with("comfort")), 1e-3);
+}
+
 TEST_F(NetFixture, SkippedNeighboursAndTheOfficialVariantRun) {
   auto r0 = raw(6);
   auto in = norm.observation.apply(r0);
