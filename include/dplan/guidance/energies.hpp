@@ -96,8 +96,11 @@ struct ComfortConfig {
   double a_lon_max_mps2 = 2.40;   ///< nuPlan's max_lon_accel
   double lon_accel_weight = 1.0;  ///< weight of the longitudinal acceleration term (0: off)
   /// Judge the plan's start against the ego's current velocity and acceleration (scene
-  /// ego_motion) instead of the current pose alone.
-  bool use_ego_motion = false;
+  /// ego_motion, when the scene has it) instead of the current pose alone. Measured on the tiny
+  /// world's bench14 (docs/guidance.md): on, the driven comfort nearly reaches PDM-Closed's
+  /// (comfortable 0.55 -> 0.88); off, the CLS gains most (48.72 -> 53.88) but the driven comfort
+  /// does not improve.
+  bool use_ego_motion = true;
   double dt_s = 0.1;
 
   void validate() const;

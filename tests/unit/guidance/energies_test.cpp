@@ -368,8 +368,10 @@ TEST(ComfortEnergy, WithTheEgoMotionThePlanStartIsJudgedAgainstTheCurrentVelocit
   EXPECT_GT(e({straight_plan(10.0), {}, &still, 0.0}).item<double>(), 1.0);
   // Without the motion (or with use_ego_motion off) only the current pose counts.
   EXPECT_LT(e({straight_plan(10.0), {}, nullptr, 0.0}).item<double>(), 1e-18);
-  EXPECT_LT(ComfortEnergy(ComfortConfig{})({straight_plan(10.0), {}, &still, 0.0}).item<double>(),
-            1e-18);
+  ComfortConfig off;
+  off.use_ego_motion = false;
+  EXPECT_LT(ComfortEnergy(off)({straight_plan(10.0), {}, &still, 0.0}).item<double>(), 1e-18);
+  EXPECT_TRUE(ComfortConfig{}.use_ego_motion);  // the default
   EXPECT_EQ(e.signals(straight_plan(10.0), moving.ego_motion).lon_jerk.size(1), 83);
   // The step from standing still starts the plan gently: its first 0.1 s shrinks.
   auto step = e.gauss_newton_step(straight_plan(10.0), still.ego_motion);

@@ -337,8 +337,8 @@ TEST_F(NetFixture, TheSceneCarriesTheEgoMotionForComfortAndItChangesTheGuidedPla
   const auto scene = scene_from_inputs(r0);
   ASSERT_TRUE(scene.ego_motion.defined());
   EXPECT_TRUE(torch::equal(scene.ego_motion, r0.ego_current_state.slice(1, 4, 8)));
-  // With motion=1 the comfort step starts the plan from the ego's motion: another plan than
-  // from the pose alone, from the same noise.
+  // With motion (the default) the comfort step starts the plan from the ego's motion: another plan
+  // than from the pose alone, from the same noise.
   auto in = norm.observation.apply(r0);
   auto noise = torch::randn({1, 11, 80, 4}, model::make_generator(9));
   auto plan_with = [&](const char* spec) {
@@ -347,7 +347,7 @@ TEST_F(NetFixture, TheSceneCarriesTheEgoMotionForComfortAndItChangesTheGuidedPla
     opt.guidance = g.hook(scene);
     return model::plan_with_noise(net, norm.state, in, opt, noise).prediction;
   };
-  EXPECT_GT(test::max_abs_diff(plan_with("comfort,motion=1"), plan_with("comfort")), 1e-3);
+  EXPECT_GT(test::max_abs_diff(plan_with("comfort"), plan_with("comfort,motion=0")), 1e-3);
 }
 
 TEST_F(NetFixture, SkippedNeighboursAndTheOfficialVariantRun) {
