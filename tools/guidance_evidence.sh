@@ -45,8 +45,9 @@ done
 nr=non-reactive
 run collision-official $nr --planner diffusion --guide collision-official
 run comfort $nr --planner diffusion --guide comfort
-run comfort-motion $nr --planner diffusion --guide comfort,motion=1
+run comfort-pose $nr --planner diffusion --guide comfort,motion=0
 run collision+comfort $nr --planner diffusion --guide collision --guide comfort
+run collision+comfort-pose $nr --planner diffusion --guide collision --guide comfort,motion=0
 run collision+drivable $nr --planner diffusion --guide collision --guide drivable
 run all-four $nr --planner diffusion --guide collision --guide drivable --guide comfort \
   --guide speed,v_low=10,v_high=14
@@ -80,8 +81,8 @@ table() {  # table MODE NAME...
 }
 echo "### non-reactive"
 echo
-table $nr pdm-closed unguided collision collision-official comfort comfort-motion \
-  collision+comfort collision+drivable all-four refine
+table $nr pdm-closed unguided collision collision-official comfort comfort-pose \
+  collision+comfort collision+comfort-pose collision+drivable all-four refine
 for mode in $MODES; do
   [ "$mode" = $nr ] && continue
   echo
