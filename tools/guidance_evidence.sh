@@ -55,6 +55,8 @@ run all-four $nr --planner diffusion --guide collision --guide drivable --guide 
 run no-limits non-reactive --planner diffusion --no-speed-limits
 run no-limits+speed non-reactive --planner diffusion --no-speed-limits \
   --guide speed,v_low=10,v_high=14
+run no-limits+speed+comfort non-reactive --planner diffusion --no-speed-limits \
+  --guide speed,v_low=10,v_high=14 --guide comfort
 
 # The real scenes (REAL_STORE: a store of ../shared/data, see docs/simulation.md), non-reactive.
 if [ -n "${REAL_STORE:-}" ]; then
@@ -101,7 +103,8 @@ echo
 echo "### target speed, speed limits masked (non-reactive)"
 echo
 python3 tools/compare_runs.py "$OUT/unguided-non-reactive" "$OUT/no-limits-non-reactive" \
-  "$OUT/no-limits+speed-non-reactive" --labels "unguided,limits masked,limits masked + speed"
+  "$OUT/no-limits+speed-non-reactive" "$OUT/no-limits+speed+comfort-non-reactive" \
+  --labels "unguided,limits masked,limits masked + speed,limits masked + speed + comfort"
 
 # Overhead: bench plan latency (median CPU ms, one thread, one sample) per energy and all four.
 echo

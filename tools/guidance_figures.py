@@ -7,7 +7,8 @@
 Runs `dplan plan` on each scene (same seed for every variant, so the variants differ by the
 guidance alone) and draws:
   guidance_comfort.png  unguided, --guide comfort (motion=1), --guide comfort,motion=0
-  guidance_speed.png    lane speed limits masked: unguided and --guide speed (10-14 m/s band)
+  guidance_speed.png    lane speed limits masked: unguided, --guide speed (10-14 m/s band), and
+                        --guide speed with --guide comfort
 Needs matplotlib and numpy (Debian: python3-matplotlib, python3-numpy).
 """
 import argparse
@@ -49,7 +50,7 @@ def figure(args, scenes, variants, path, title, band=None):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(1, len(scenes), figsize=(4.2 * len(scenes), 3.4), squeeze=False)
+    fig, axes = plt.subplots(1, len(scenes), figsize=(4.6 * len(scenes), 4.6), squeeze=False)
     with tempfile.TemporaryDirectory() as tmp:
         for ax, (scene, step) in zip(axes[0], scenes):
             for label, extra, style in variants:
@@ -70,7 +71,7 @@ def figure(args, scenes, variants, path, title, band=None):
             ax.set_xlabel("plan time (s)")
             ax.set_ylabel("planned speed (m/s)")
             ax.grid(alpha=0.3)
-            ax.legend(fontsize=7)
+            ax.legend(fontsize=6.5, loc="upper center", bbox_to_anchor=(0.5, -0.18))
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -100,7 +101,10 @@ def main():
     figure(args, scenes,
            [("limits masked", ["--no-speed-limits"], "k-"),
             ("limits masked + speed 10-14",
-             ["--no-speed-limits", "--guide", "speed,v_low=10,v_high=14"], "tab:red")],
+             ["--no-speed-limits", "--guide", "speed,v_low=10,v_high=14"], "tab:red"),
+            ("limits masked + speed 10-14 + comfort",
+             ["--no-speed-limits", "--guide", "speed,v_low=10,v_high=14", "--guide", "comfort"],
+             "tab:purple")],
            os.path.join(args.out, "guidance_speed.png"),
            "Target-speed guidance (straight through, acceleration space): planned speed",
            band=(10.0, 14.0))
