@@ -75,8 +75,12 @@ void ComfortConfig::validate() const {
 ComfortEnergy::ComfortEnergy(ComfortConfig config) : config_(config) { config_.validate(); }
 
 std::string ComfortEnergy::to_string() const {
-  return fmt::format("comfort(|j_lon| <= {} m/s^3, |a_lat| <= {} m/s^2 x {})", config_.j_max_mps3,
-                     config_.a_lat_max_mps2, config_.lat_weight);
+  return fmt::format(
+      "comfort(|j_lon| <= {} m/s^3, |a_lat| <= {} m/s^2 x {}, a_lon in [{}, {}] m/s^2 x {}, "
+      "start from {})",
+      config_.j_max_mps3, config_.a_lat_max_mps2, config_.lat_weight, config_.a_lon_min_mps2,
+      config_.a_lon_max_mps2, config_.lon_accel_weight,
+      config_.use_ego_motion ? "the ego's motion" : "the pose");
 }
 
 ComfortEnergy::Signals ComfortEnergy::signals(const torch::Tensor& ego,

@@ -308,6 +308,9 @@ TEST(ComfortEnergy, TheLongitudinalAccelerationHasNuPlansAsymmetricBounds) {
   EXPECT_NEAR(above, 0.36 * 79.0 / 81.0, 1e-6);  // 79 interior rows of 81
   cfg.lon_accel_weight = 0.0;
   EXPECT_LT(ComfortEnergy(cfg)({plan(3.0), {}, nullptr, 0.0}).item<double>(), 1e-18);
+  const auto text = ComfortEnergy(ComfortConfig{}).to_string();  // for logs and run directories
+  EXPECT_NE(text.find("a_lon in [-4.05, 2.4]"), std::string::npos) << text;
+  EXPECT_NE(text.find("start from the ego's motion"), std::string::npos) << text;
 }
 
 // Guidance moves the plan along the Gauss-Newton step: here the signals are linear in the
