@@ -39,12 +39,12 @@ for mode in $MODES; do
   run pdm-closed "$mode" --planner pdm-closed
   run unguided "$mode" --planner diffusion
   run collision "$mode" --planner diffusion --guide collision
+  run comfort "$mode" --planner diffusion --guide comfort
   run refine "$mode" --planner diffusion-refine --samples "${REFINE_SAMPLES:-4}"
 done
 # The combinations, non-reactive.
 nr=non-reactive
 run collision-official $nr --planner diffusion --guide collision-official
-run comfort $nr --planner diffusion --guide comfort
 run comfort-pose $nr --planner diffusion --guide comfort,motion=0
 run collision+comfort $nr --planner diffusion --guide collision --guide comfort
 run collision+comfort-pose $nr --planner diffusion --guide collision --guide comfort,motion=0
@@ -90,7 +90,7 @@ for mode in $MODES; do
   echo
   echo "### $mode"
   echo
-  table "$mode" pdm-closed unguided collision refine
+  table "$mode" pdm-closed unguided collision comfort refine
 done
 if [ -n "${REAL_STORE:-}" ]; then
   echo
