@@ -82,12 +82,14 @@ class SpeedEnergy final : public Energy {
 };
 
 // ---------------------------------------------------------------------------------------------
-/// Comfort: the longitudinal jerk and the lateral acceleration of the plan (current pose
-/// first), from Savitzky-Golay derivatives as nuPlan's comfort metrics take them (velocity and
-/// acceleration: window 5, order 2, as the planner's trajectory conversion; jerk: the
-/// longitudinal acceleration smoothed with window 8 and differentiated with window 15, order
-/// 2); E = mean over steps of max(|j_lon| - j_max, 0)^2 + mean of max(|a_lat| - a_lat_max, 0)^2.
-/// Only the excess over each bound counts.
+/// Comfort: the longitudinal jerk, the lateral and the longitudinal acceleration of the plan
+/// (current pose first, or the two points the ego's motion implies before it), from finite
+/// differences: accelerations the central second differences / dt^2 projected on each point's
+/// heading and normal, the jerk their forward differences / dt. Not the Savitzky-Golay filters
+/// of nuPlan's metrics: guidance's step hid in the oscillations they barely see (docs/
+/// guidance.md). E = mean over steps of max(|j_lon| - j_max, 0)^2 + lat_weight * mean of
+/// max(|a_lat| - a_lat_max, 0)^2 + lon_accel_weight * mean of the excess of a_lon over
+/// [a_lon_min, a_lon_max], squared. Only the excess over each bound counts.
 struct ComfortConfig {
   double j_max_mps3 = 4.13;       ///< nuPlan's max_abs_lon_jerk
   double a_lat_max_mps2 = 4.89;   ///< nuPlan's max_abs_lat_accel
