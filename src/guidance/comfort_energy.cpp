@@ -50,8 +50,9 @@ torch::Tensor apply(const torch::Tensor& m, const torch::Tensor& x) {
   return torch::matmul(m.to(x.options()), x);
 }
 
-torch::Tensor excess_sq(const torch::Tensor& v, double bound) {
-  return torch::relu(v - bound).pow(2) + torch::relu(-v - bound).pow(2);
+// How far v lies beyond [lo, hi]: v - hi above it, v - lo (negative) below it, 0 inside.
+torch::Tensor band_excess(const torch::Tensor& v, double lo, double hi) {
+  return torch::relu(v - hi) - torch::relu(lo - v);
 }
 
 }  // namespace
@@ -85,7 +86,10 @@ std::string ComfortEnergy::to_string() const {
 
 ComfortEnergy::Signals ComfortEnergy::signals(const torch::Tensor& ego,
                                               const torch::Tensor& motion) const {
-  const auto op = operators(ego, motion);
+  return signals_of(operators(ego, motion));
+}
+
+ComfortEnergy::Signals ComfortEnergy::signals_of(const Operators& op) {
   auto accel = apply(op.accel, op.xy);  // [R, n, 2]
   auto a_lon = (accel * op.u).sum(-1);
   auto a_lat = (accel * op.nrm).sum(-1);
@@ -136,25 +140,21 @@ torch::Tensor ComfortEnergy::gauss_newton_step(const torch::Tensor& ego_in,
   const auto ego = ego_in.detach().to(torch::kDouble);
   const auto r = ego.size(0), t = ego.size(1);
   const auto op = operators(ego, motion);
-  const auto s = signals(ego, motion);
-  auto signed_excess = [](const torch::Tensor& v, double bound) {
-    return torch::relu(v - bound) - torch::relu(-v - bound);
-  };
+  const auto s = signals_of(op);
   // Rows (headings fixed): d jerk_i / d (x_m, y_m) = sum_k G_ik A_km u_k, d a_lat_i = A_im n_i,
   // d a_lon_i = A_im u_i.
   std::vector<torch::Tensor> jac{
       torch::einsum("ik,km,rkc->rimc", {op.jerk_of_lon_accel, op.accel, op.u})};
-  std::vector<torch::Tensor> res{signed_excess(s.lon_jerk, config_.j_max_mps3)};
+  std::vector<torch::Tensor> res{band_excess(s.lon_jerk, -config_.j_max_mps3, config_.j_max_mps3)};
   if (config_.lat_weight > 0.0) {
     const double w = std::sqrt(config_.lat_weight);
     jac.push_back(w * op.accel.unsqueeze(0).unsqueeze(-1) * op.nrm.unsqueeze(2));
-    res.push_back(w * signed_excess(s.lat_accel, config_.a_lat_max_mps2));
+    res.push_back(w * band_excess(s.lat_accel, -config_.a_lat_max_mps2, config_.a_lat_max_mps2));
   }
   if (config_.lon_accel_weight > 0.0) {
     const double w = std::sqrt(config_.lon_accel_weight);
     jac.push_back(w * op.accel.unsqueeze(0).unsqueeze(-1) * op.u.unsqueeze(2));
-    res.push_back(w * (torch::relu(s.lon_accel - config_.a_lon_max_mps2) -
-                       torch::relu(config_.a_lon_min_mps2 - s.lon_accel)));
+    res.push_back(w * band_excess(s.lon_accel, config_.a_lon_min_mps2, config_.a_lon_max_mps2));
   }
   auto jp = torch::cat(jac, 1).slice(2, op.held);  // [R, rows, T, 2]: the held points drop
   auto e = torch::cat(res, 1);                     // [R, rows]
@@ -180,14 +180,17 @@ torch::Tensor ComfortEnergy::evaluate(const EnergyInput& in) const {
   const torch::Tensor motion =
       config_.use_ego_motion && in.scene != nullptr ? in.scene->ego_motion : torch::Tensor();
   const auto s = signals(in.ego, motion);
-  auto e = excess_sq(s.lon_jerk, config_.j_max_mps3).mean(1);
+  auto e = band_excess(s.lon_jerk, -config_.j_max_mps3, config_.j_max_mps3).pow(2).mean(1);
   if (config_.lat_weight > 0.0) {
-    e = e + config_.lat_weight * excess_sq(s.lat_accel, config_.a_lat_max_mps2).mean(1);
+    e = e + config_.lat_weight *
+                band_excess(s.lat_accel, -config_.a_lat_max_mps2, config_.a_lat_max_mps2)
+                    .pow(2)
+                    .mean(1);
   }
   if (config_.lon_accel_weight > 0.0) {
-    e = e + config_.lon_accel_weight * (torch::relu(s.lon_accel - config_.a_lon_max_mps2).pow(2) +
-                                        torch::relu(config_.a_lon_min_mps2 - s.lon_accel).pow(2))
-                                           .mean(1);
+    e = e +
+        config_.lon_accel_weight *
+            band_excess(s.lon_accel, config_.a_lon_min_mps2, config_.a_lon_max_mps2).pow(2).mean(1);
   }
   if (!in.newton_metric.defined()) return e;
   // The value stays the energy; the gradient with respect to the positions becomes

@@ -143,6 +143,7 @@ class ComfortEnergy final : public Energy {
     std::int64_t held = 1;            ///< leading points that are not the plan's
   };
   Operators operators(const torch::Tensor& ego, const torch::Tensor& motion) const;
+  static Signals signals_of(const Operators& op);
   torch::Tensor evaluate(const EnergyInput& input) const override;
   ComfortConfig config_;
 };

@@ -86,6 +86,7 @@ TEST(GuideSpec, BadSpecsNameTheBadField) {
   expect_config_error("drivable,mode=fast", "mode", "network or x0");
   expect_config_error("comfort,t_min=0.5,t_max=0.2", "t_max", "greater than t_min");
   expect_config_error("comfort,t_max=2", "t_max", "(0, 1]");
+  expect_config_error("comfort,motion=2", "motion", "0 or 1");
   expect_config_error("drivable,resolution=0.001", "resolution", "[0.05, 5]");
 }
 
