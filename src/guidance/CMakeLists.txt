@@ -3,7 +3,7 @@
 dplan_library(dplan_guidance
   SOURCES energy.cpp collision_energy.cpp speed_energy.cpp comfort_energy.cpp drivable_energy.cpp
           official_collision_energy.cpp drivable_sdf.cpp guide_spec.cpp guidance.cpp
-          detail/boxes.cpp
+          detail/boxes.cpp detail/gauss_newton.cpp
   PUBLIC_DEPS dplan_model dplan_scenario dplan_core torch
   PRIVATE_DEPS dplan_metrics fmt::fmt)
 target_precompile_headers(dplan_guidance PRIVATE <torch/torch.h>)

@@ -9,6 +9,7 @@
 #include "dplan/core/error.hpp"
 #include "dplan/guidance/energies.hpp"
 #include "guidance/detail/boxes.hpp"
+#include "guidance/detail/gauss_newton.hpp"
 
 namespace dplan::guidance {
 
@@ -48,11 +49,6 @@ Differences differences(std::int64_t n, double dt) {
 // m [n, n] applied along dim 1 of x [R, n, C] (or [R, n]).
 torch::Tensor apply(const torch::Tensor& m, const torch::Tensor& x) {
   return torch::matmul(m.to(x.options()), x);
-}
-
-// How far v lies beyond [lo, hi]: v - hi above it, v - lo (negative) below it, 0 inside.
-torch::Tensor band_excess(const torch::Tensor& v, double lo, double hi) {
-  return torch::relu(v - hi) - torch::relu(lo - v);
 }
 
 }  // namespace
@@ -138,66 +134,53 @@ torch::Tensor ComfortEnergy::gauss_newton_step(const torch::Tensor& ego_in,
               "comfort gauss_newton_step: ego must be [R, T, 4], got ", ego_in.sizes());
   torch::NoGradGuard no_grad;
   const auto ego = ego_in.detach().to(torch::kDouble);
-  const auto r = ego.size(0), t = ego.size(1);
   const auto op = operators(ego, motion);
   const auto s = signals_of(op);
   // Rows (headings fixed): d jerk_i / d (x_m, y_m) = sum_k G_ik A_km u_k, d a_lat_i = A_im n_i,
   // d a_lon_i = A_im u_i.
   std::vector<torch::Tensor> jac{
       torch::einsum("ik,km,rkc->rimc", {op.jerk_of_lon_accel, op.accel, op.u})};
-  std::vector<torch::Tensor> res{band_excess(s.lon_jerk, -config_.j_max_mps3, config_.j_max_mps3)};
+  std::vector<torch::Tensor> res{detail::band_excess(s.lon_jerk, -config_.j_max_mps3, config_.j_max_mps3)};
   if (config_.lat_weight > 0.0) {
     const double w = std::sqrt(config_.lat_weight);
     jac.push_back(w * op.accel.unsqueeze(0).unsqueeze(-1) * op.nrm.unsqueeze(2));
-    res.push_back(w * band_excess(s.lat_accel, -config_.a_lat_max_mps2, config_.a_lat_max_mps2));
+    res.push_back(w * detail::band_excess(s.lat_accel, -config_.a_lat_max_mps2, config_.a_lat_max_mps2));
   }
   if (config_.lon_accel_weight > 0.0) {
     const double w = std::sqrt(config_.lon_accel_weight);
     jac.push_back(w * op.accel.unsqueeze(0).unsqueeze(-1) * op.u.unsqueeze(2));
-    res.push_back(w * band_excess(s.lon_accel, config_.a_lon_min_mps2, config_.a_lon_max_mps2));
+    res.push_back(w * detail::band_excess(s.lon_accel, config_.a_lon_min_mps2, config_.a_lon_max_mps2));
   }
   auto jp = torch::cat(jac, 1).slice(2, op.held);  // [R, rows, T, 2]: the held points drop
-  auto e = torch::cat(res, 1);                     // [R, rows]
-  if (e.ne(0.0).sum().item<std::int64_t>() == 0) return torch::zeros({r, t, 2}, ego_in.options());
-  // Weighted least squares over every signal: those beyond their bound onto it, those within
-  // held where they are (weight kHold). Solving only for the violating ones (the least change
-  // that fixes them) moved single points and pushed their neighbours' jerk far out (measured:
-  // the energy of a hard brake 105 -> 198); holding the others gives a smooth, earlier brake
-  // (105 -> 0.002 in one step).
+  // Holding the signals within their bounds (weight 0.3) matters: solving only for the
+  // violating ones (the least change that fixes them) moved single points and pushed their
+  // neighbours' jerk far out (measured: the energy of a hard brake 105 -> 198); holding the
+  // others gives a smooth, earlier brake (105 -> 0.002 in one step).
   constexpr double kHold = 0.3;
-  const auto w = torch::where(e.ne(0.0), torch::ones_like(e), torch::full_like(e, kHold));
-  auto jw = (jp * w.unsqueeze(-1).unsqueeze(-1)).reshape({r, jp.size(1), 2 * t});
-  auto rw = e * w;
-  auto h = torch::matmul(jw.transpose(1, 2), jw);                                 // [R, 2T, 2T]
-  auto ridge = 1e-9 * std::get<0>(h.diagonal(0, 1, 2).max(-1)).clamp_min(1e-30);  // per row
-  h = h + ridge.view({r, 1, 1}) * torch::eye(2 * t, h.options()).unsqueeze(0);
-  auto rhs = torch::matmul(jw.transpose(1, 2), rw.unsqueeze(-1));  // [R, 2T, 1]
-  auto dp = -torch::linalg_solve(h, rhs).reshape({r, t, 2});
-  return dp.to(ego_in.options());
+  return detail::least_squares_step(jp, torch::cat(res, 1), kHold).to(ego_in.options());
 }
 
 torch::Tensor ComfortEnergy::evaluate(const EnergyInput& in) const {
   const torch::Tensor motion =
       config_.use_ego_motion && in.scene != nullptr ? in.scene->ego_motion : torch::Tensor();
   const auto s = signals(in.ego, motion);
-  auto e = band_excess(s.lon_jerk, -config_.j_max_mps3, config_.j_max_mps3).pow(2).mean(1);
+  auto e = detail::band_excess(s.lon_jerk, -config_.j_max_mps3, config_.j_max_mps3).pow(2).mean(1);
   if (config_.lat_weight > 0.0) {
     e = e + config_.lat_weight *
-                band_excess(s.lat_accel, -config_.a_lat_max_mps2, config_.a_lat_max_mps2)
+                detail::band_excess(s.lat_accel, -config_.a_lat_max_mps2, config_.a_lat_max_mps2)
                     .pow(2)
                     .mean(1);
   }
   if (config_.lon_accel_weight > 0.0) {
     e = e +
         config_.lon_accel_weight *
-            band_excess(s.lon_accel, config_.a_lon_min_mps2, config_.a_lon_max_mps2).pow(2).mean(1);
+            detail::band_excess(s.lon_accel, config_.a_lon_min_mps2, config_.a_lon_max_mps2).pow(2).mean(1);
   }
   if (!in.newton_metric.defined()) return e;
   // The value stays the energy; the gradient with respect to the positions becomes
   // -step / metric, so that guidance moves the plan along the Gauss-Newton step.
-  auto xy = in.ego.slice(-1, 0, 2);
-  auto d = (-gauss_newton_step(in.ego, motion) / in.newton_metric.to(in.ego.options())).detach();
-  return e.detach() + ((xy - xy.detach()) * d).sum({1, 2});
+  return detail::with_step_as_gradient(e, in.ego.slice(-1, 0, 2),
+                                       gauss_newton_step(in.ego, motion), in.newton_metric);
 }
 
 }  // namespace dplan::guidance

@@ -76,7 +76,7 @@ std::vector<std::string> energy_keys(const std::string& name) {
   if (name == "collision")
     return {"r", "inflation", "ego_length", "ego_width", "ego_rear_axle_to_center"};
   if (name == "collision-official") return {"inflation", "clip_distance", "surrogate_scale"};
-  if (name == "speed") return {"v_low", "v_high"};
+  if (name == "speed") return {"v_low", "v_high", "profile", "accel", "jerk", "motion"};
   if (name == "comfort")
     return {"j_max",     "a_lat_max",        "lat_weight", "a_lon_min",
             "a_lon_max", "lon_accel_weight", "motion"};
@@ -108,16 +108,13 @@ GuideSpec parse_guide_spec(const std::string& text) {
     spec.mode = GuidanceMode::kStraightThrough;
   }
   // Default weights (and a mode) per energy, calibrated on the shipped model (docs/guidance.md):
-  // the energies have different units and scales. The speed energy's gradient acts through the
-  // mean over 80 points and needs the straight-through estimator (through the network the
-  // denoiser's prior pulls the pace back). The comfort energy moves the plan along its
-  // Gauss-Newton step, min(1, weight * scale * sigma^2 / alpha) of it: 1e4 takes the whole step
-  // at every evaluation of the default window down to t = 0.001 (through the network the
-  // denoiser undoes it).
-  if (spec.name == "speed") {
-    spec.weight = 1000.0;
-    spec.mode = GuidanceMode::kStraightThrough;
-  } else if (spec.name == "comfort") {
+  // the energies have different units and scales. The comfort energy and the speed profile move
+  // the plan along their Gauss-Newton steps, min(1, weight * scale * sigma^2 / alpha) of it:
+  // 1e4 takes the whole step at every evaluation of the default window down to t = 0.001
+  // (through the network the denoiser undoes it). The mean-speed energy (speed, profile=0)
+  // acts through the mean over 80 points and needs the straight-through estimator too; its
+  // weight (1000) is set below, once the keys are read.
+  if (spec.name == "speed" || spec.name == "comfort") {
     spec.weight = 1e4;
     spec.mode = GuidanceMode::kStraightThrough;
   }
@@ -154,6 +151,9 @@ GuideSpec parse_guide_spec(const std::string& text) {
                             join(common_keys) + ")");
     }
   }
+  if (spec.name == "speed" && !seen.count("weight") && spec.params.count("profile") &&
+      spec.params.at("profile") == 0.0)
+    spec.weight = 1000.0;
   if (!(spec.weight >= 0.0)) throw ConfigError(origin, "weight", "must be >= 0");
   if (spec.t_min && !(*spec.t_min >= 0.0 && *spec.t_min < 1.0))
     throw ConfigError(origin, "t_min", "must be in [0, 1)");
@@ -177,6 +177,11 @@ std::unique_ptr<Energy> make_energy(const GuideSpec& spec) {
     e.rear_axle_to_center_m = get("ego_rear_axle_to_center", e.rear_axle_to_center_m);
     return e;
   };
+  auto flag = [&](const char* energy, const char* key, bool fallback) {
+    const double v = get(key, fallback ? 1.0 : 0.0);
+    if (v != 0.0 && v != 1.0) throw ConfigError(energy, key, "must be 0 or 1");
+    return v == 1.0;
+  };
   const std::string origin = "--guide '" + spec.text + "'";
   try {
     if (spec.name == "collision") {
@@ -197,6 +202,10 @@ std::unique_ptr<Energy> make_energy(const GuideSpec& spec) {
       SpeedConfig c;
       c.v_low_mps = get("v_low", c.v_low_mps);
       c.v_high_mps = get("v_high", c.v_high_mps);
+      c.profile = flag("speed", "profile", c.profile);
+      c.accel_mps2 = get("accel", c.accel_mps2);
+      c.jerk_mps3 = get("jerk", c.jerk_mps3);
+      c.use_ego_motion = flag("speed", "motion", c.use_ego_motion);
       return std::make_unique<SpeedEnergy>(c);
     }
     if (spec.name == "comfort") {
@@ -207,9 +216,7 @@ std::unique_ptr<Energy> make_energy(const GuideSpec& spec) {
       c.a_lon_min_mps2 = get("a_lon_min", c.a_lon_min_mps2);
       c.a_lon_max_mps2 = get("a_lon_max", c.a_lon_max_mps2);
       c.lon_accel_weight = get("lon_accel_weight", c.lon_accel_weight);
-      const double motion = get("motion", c.use_ego_motion ? 1.0 : 0.0);
-      if (motion != 0.0 && motion != 1.0) throw ConfigError("comfort", "motion", "must be 0 or 1");
-      c.use_ego_motion = motion == 1.0;
+      c.use_ego_motion = flag("comfort", "motion", c.use_ego_motion);
       return std::make_unique<ComfortEnergy>(c);
     }
     if (spec.name == "drivable") {

@@ -54,13 +54,25 @@ class CollisionEnergy final : public Energy {
 };
 
 // ---------------------------------------------------------------------------------------------
-/// Target speed: v = the plan's mean speed (the progress of each step along the plan's heading,
-/// from the current pose, over T * dt); E = max(v - v_high, 0)^2 + max(v_low - v, 0)^2
-/// (m/s)^2, zero inside the band.
+/// Target speed. The paper's energy (profile off): v = the plan's mean speed (the progress of
+/// each step along the plan's heading, from the current pose, over T * dt);
+/// E = max(v - v_high, 0)^2 + max(v_low - v, 0)^2 (m/s)^2, zero inside the band.
+/// The speed profile (on, the default): the same excess, squared and averaged, of every step's
+/// speed v_i (its progress along its heading / dt) over a band [lo_i, hi_i] that opens from the
+/// ego's current speed v0 (scene ego_motion; without it the band itself) towards
+/// [v_low, v_high] as fast as a ramp of acceleration `accel` and jerk `jerk` allows:
+/// lo_i = min(v_low, v0 + g(t_i)), hi_i = max(v_high, v0 - g(t_i)), g the ramp's speed change.
+/// The mean alone can be met by one long first step and a slow rest (measured: 42-91 m in the
+/// first 0.1 s, docs/guidance.md); every step's speed cannot. The profile's energy moves the
+/// plan along its Gauss-Newton step (gauss_newton_step, EnergyInput::newton_metric).
 struct SpeedConfig {
   double v_low_mps = 10.0;
   double v_high_mps = 14.0;
   double dt_s = 0.1;
+  bool profile = true;
+  double accel_mps2 = 1.5;  ///< the ramp from the current speed (profile)
+  double jerk_mps3 = 3.0;   ///< (profile)
+  bool use_ego_motion = true;  ///< ramp from the ego's current speed (profile)
 
   void validate() const;
 };
@@ -70,11 +82,27 @@ class SpeedEnergy final : public Energy {
   explicit SpeedEnergy(SpeedConfig config);
   std::string name() const override { return "speed"; }
   std::string to_string() const override;
-  bool acceleration_space() const override { return true; }
+  bool acceleration_space() const override { return !config_.profile; }
   const SpeedConfig& config() const { return config_; }
 
   /// [R] mean (longitudinal) speed of each plan row, m/s.
   static torch::Tensor mean_speed(const torch::Tensor& ego, double dt_s);
+  /// [R, T] each step's progress along the heading of its end point / dt, from the current
+  /// pose, m/s.
+  static torch::Tensor step_speeds(const torch::Tensor& ego, double dt_s);
+
+  struct Band {
+    torch::Tensor low, high;  ///< [R, T] m/s
+  };
+  /// The profile's band for R plans of T steps (options: the tensors'), from the ego's current
+  /// motion `motion` [R, 4] (vx, vy, ax, ay, ego frame) when given and used.
+  Band band(std::int64_t rows, std::int64_t steps, const torch::Tensor& motion,
+            const torch::TensorOptions& options) const;
+
+  /// [R, T, 2] the profile's Gauss-Newton step of the plan's positions (headings and the
+  /// current pose held): every step's speed onto its band where it is outside, the others
+  /// held. Zero where the profile is inside its band.
+  torch::Tensor gauss_newton_step(const torch::Tensor& ego, const torch::Tensor& motion = {}) const;
 
  private:
   torch::Tensor evaluate(const EnergyInput& input) const override;

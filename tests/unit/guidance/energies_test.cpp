@@ -173,19 +173,111 @@ TEST(CollisionEnergy, GradientMatchesFiniteDifferences) {
   EXPECT_LT(gradient_error(e, in), 1e-6);
 }
 
+SpeedConfig mean_speed_config() {
+  SpeedConfig c{10.0, 14.0, 0.1};
+  c.profile = false;
+  return c;
+}
+
 TEST(SpeedEnergy, ClosedFormAndZeroInsideTheBand) {
-  SpeedEnergy e(SpeedConfig{10.0, 14.0, 0.1});
-  EnergyInput in{straight_plan(12.0, 0.7), {}, nullptr, 0.0};
-  EXPECT_NEAR(SpeedEnergy::mean_speed(in.ego, 0.1).item<double>(), 12.0, 1e-9);
-  auto ego = in.ego.clone().requires_grad_(true);
-  in.ego = ego;
+  // Constant speeds: the mean and the profile (without the ego's motion) agree.
+  for (const bool profile : {false, true}) {
+    SpeedConfig cfg = mean_speed_config();
+    cfg.profile = profile;
+    SpeedEnergy e(cfg);
+    EnergyInput in{straight_plan(12.0, 0.7), {}, nullptr, 0.0};
+    EXPECT_NEAR(SpeedEnergy::mean_speed(in.ego, 0.1).item<double>(), 12.0, 1e-9);
+    auto ego = in.ego.clone().requires_grad_(true);
+    in.ego = ego;
+    auto v = e(in);
+    EXPECT_EQ(v.item<double>(), 0.0) << profile;
+    EXPECT_EQ(torch::autograd::grad({v.sum()}, {ego})[0].abs().max().item<double>(), 0.0);
+    in.ego = straight_plan(16.0);
+    EXPECT_NEAR(e(in).item<double>(), 4.0, 1e-9) << profile;
+    in.ego = straight_plan(7.0);
+    EXPECT_NEAR(e(in).item<double>(), 9.0, 1e-9) << profile;
+  }
+  EXPECT_TRUE(SpeedConfig{}.profile);  // the default
+}
+
+// [1, 80, 4] a straight plan whose first step is `first` metres and the rest at v m/s: the
+// mean speed can be met this way, every step's speed cannot.
+torch::Tensor lunge_plan(double first, double v) {
+  auto x = first + torch::arange(0, 80, kDouble) * 0.1 * v;
+  return torch::stack({x, torch::zeros_like(x), torch::ones_like(x), torch::zeros_like(x)}, -1)
+      .unsqueeze(0);
+}
+
+TEST(SpeedEnergy, TheProfileCannotBeMetByOneLongFirstStep) {
+  auto ego = lunge_plan(64.0, 4.0);  // mean (64 + 79 * 0.4) / 8 = 11.95 m/s
+  SpeedEnergy mean(mean_speed_config());
+  SpeedEnergy profile(SpeedConfig{});
+  EXPECT_NEAR(SpeedEnergy::mean_speed(ego, 0.1).item<double>(), 11.95, 1e-9);
+  EXPECT_EQ(mean({ego, {}, nullptr, 0.0}).item<double>(), 0.0);
+  // (640 - 14)^2 once and (10 - 4)^2 79 times, over 80 steps.
+  EXPECT_NEAR(profile({ego, {}, nullptr, 0.0}).item<double>(), (626.0 * 626.0 + 79 * 36.0) / 80,
+              1e-6);
+}
+
+TEST(SpeedEnergy, TheProfileBandOpensFromTheEgosSpeedAlongAJerkLimitedRamp) {
+  SpeedEnergy e(SpeedConfig{});  // accel 1.5, jerk 3: g(t) = 1.5 t^2 to t = 0.5, 1.5 t - 0.375
+  GuidanceScene scene;
+  scene.ego_motion = torch::tensor({{7.0, 0.5, 0.0, 0.0}, {17.0, 0.0, 0.0, 0.0}}, kDouble);
+  const auto b = e.band(2, 80, scene.ego_motion, kDouble);
+  auto g = [](double t) { return t <= 0.5 ? 1.5 * t * t : 1.5 * t - 0.375; };
+  for (int i : {1, 3, 5, 10, 20, 30, 80}) {
+    const double t = 0.1 * i;
+    EXPECT_NEAR(b.low[0][i - 1].item<double>(), std::min(10.0, 7.0 + g(t)), 1e-12) << i;
+    EXPECT_NEAR(b.high[0][i - 1].item<double>(), 14.0, 1e-12) << i;
+    EXPECT_NEAR(b.low[1][i - 1].item<double>(), 10.0, 1e-12) << i;
+    EXPECT_NEAR(b.high[1][i - 1].item<double>(), std::max(14.0, 17.0 - g(t)), 1e-12) << i;
+  }
+  // Holding 7 m/s is penalised only as the ramp pulls away from it; reaching 10 m/s in the
+  // first step is not.
+  auto twice = [](const torch::Tensor& plan) { return torch::cat({plan, plan}); };
+  auto held = e({twice(straight_plan(7.0)), {}, &scene, 0.0});
+  double expected = 0.0;
+  for (int i = 1; i <= 80; ++i) expected += std::pow(std::min(10.0, 7.0 + g(0.1 * i)) - 7.0, 2);
+  EXPECT_NEAR(held[0].item<double>(), expected / 80, 1e-9);
+  EXPECT_LT(e({twice(straight_plan(10.0)), {}, &scene, 0.0})[0].item<double>(), 1e-20);
+  SpeedConfig off;
+  off.use_ego_motion = false;
+  EXPECT_NEAR(SpeedEnergy(off)({twice(straight_plan(7.0)), {}, &scene, 0.0})[0].item<double>(),
+              9.0, 1e-9);
+}
+
+TEST(SpeedEnergy, TheProfilesGaussNewtonStepPutsEveryStepOnItsBand) {
+  SpeedEnergy e(SpeedConfig{});
+  GuidanceScene scene;
+  scene.ego_motion = torch::tensor({{5.0, 0.0, 0.0, 0.0}}, kDouble);
+  // A curving plan at 5 m/s, then one that lunges.
+  auto k = torch::arange(1, 81, kDouble) * 0.1;
+  auto h = 0.05 * k;
+  auto curve = torch::stack({5.0 * k, 0.4 * k * k, torch::cos(h), torch::sin(h)}, -1).unsqueeze(0);
+  for (const auto& ego : {curve, lunge_plan(64.0, 4.0)}) {
+    const auto b = e.band(1, 80, scene.ego_motion, kDouble);
+    const auto want =
+        torch::minimum(torch::maximum(SpeedEnergy::step_speeds(ego, 0.1), b.low), b.high);
+    auto moved = ego.clone();
+    moved.slice(-1, 0, 2) += e.gauss_newton_step(ego, scene.ego_motion);
+    // (the ridge for the directions no speed sees leaves ~1e-4 m/s)
+    EXPECT_LT((SpeedEnergy::step_speeds(moved, 0.1) - want).abs().max().item<double>(), 1e-3);
+    EXPECT_LT(e({moved, {}, &scene, 0.0}).item<double>(), 1e-8);
+  }
+  // Inside its band a plan does not move.
+  EXPECT_EQ(e.gauss_newton_step(straight_plan(12.0), scene.ego_motion).abs().max().item<double>(),
+            0.0);
+  // With the metric the value stays and the gradient is the scaled step.
+  auto ego = curve.clone().requires_grad_(true);
+  EnergyInput in{ego, {}, &scene, 0.0};
+  const double value = e(in).item<double>();
+  in.newton_metric = torch::tensor({4.0, 0.25}, kDouble);
   auto v = e(in);
-  EXPECT_EQ(v.item<double>(), 0.0);
-  EXPECT_EQ(torch::autograd::grad({v.sum()}, {ego})[0].abs().max().item<double>(), 0.0);
-  in.ego = straight_plan(16.0);
-  EXPECT_NEAR(e(in).item<double>(), 4.0, 1e-9);
-  in.ego = straight_plan(7.0);
-  EXPECT_NEAR(e(in).item<double>(), 9.0, 1e-9);
+  EXPECT_NEAR(v.item<double>(), value, 1e-12 * value);
+  auto grad = torch::autograd::grad({v.sum()}, {ego})[0];
+  EXPECT_TRUE(test::all_close(grad.slice(-1, 0, 2),
+                              -e.gauss_newton_step(curve, scene.ego_motion) / in.newton_metric,
+                              1e-12, 1e-12));
 }
 
 // Straight through, guidance takes the speed energy's gradient in acceleration space: same
@@ -210,15 +302,20 @@ TEST(AccelerationSpaceGradient, KeepsTheValueAndSpreadsAnEndPointGradientSmoothl
   for (int i = 1; i < 80; ++i) EXPECT_GT(g[0][i][0].item<double>(), g[0][i - 1][0].item<double>());
   EXPECT_EQ(g.select(-1, 1).abs().max().item<double>(), 0.0);
   EXPECT_EQ(g.slice(-1, 2).abs().max().item<double>(), 0.0);
-  EXPECT_TRUE(SpeedEnergy(SpeedConfig{}).acceleration_space());
+  EXPECT_TRUE(SpeedEnergy(mean_speed_config()).acceleration_space());
+  EXPECT_FALSE(SpeedEnergy(SpeedConfig{}).acceleration_space());  // the profile: Gauss-Newton
   EXPECT_FALSE(ComfortEnergy(ComfortConfig{}).acceleration_space());
 }
 
 TEST(SpeedEnergy, GradientMatchesFiniteDifferences) {
-  SpeedEnergy e(SpeedConfig{10.0, 14.0, 0.1});
   auto gen = torch::make_generator<at::CPUGeneratorImpl>(5);
   auto ego = straight_plan(17.0, 0.3) + 0.05 * torch::randn({1, 80, 4}, gen, kDouble);
-  EXPECT_LT(gradient_error(e, {torch::cat({ego, straight_plan(6.0)}), {}, nullptr, 0.0}), 1e-6);
+  EnergyInput in{torch::cat({ego, straight_plan(6.0)}), {}, nullptr, 0.0};
+  EXPECT_LT(gradient_error(SpeedEnergy(mean_speed_config()), in), 1e-6);
+  GuidanceScene scene;
+  scene.ego_motion = torch::tensor({{16.0, 0.0, 0.0, 0.0}, {5.0, 0.0, 0.0, 0.0}}, kDouble);
+  in.scene = &scene;
+  EXPECT_LT(gradient_error(SpeedEnergy(SpeedConfig{}), in), 1e-6);
 }
 
 TEST(ComfortEnergy, ZeroForConstantSpeedAndConstantAcceleration) {
