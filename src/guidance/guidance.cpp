@@ -203,23 +203,31 @@ model::GuidanceFn Guidance::hook(GuidanceScene scene,
       }
       return e;
     };
-    torch::Tensor grad = torch::zeros_like(x0);
+    torch::Tensor net_shift = torch::zeros_like(x0), st_shift = torch::zeros_like(x0);
     double energy = 0.0;
     if (!net.empty()) {
       auto e = weighted(net, x0, false);
       energy += e.detach().mean().item<double>();
       auto g = torch::autograd::grad({e.sum()}, {x_leaf}, {}, false, false, true)[0];
-      if (g.defined()) grad = grad + g;
+      if (g.defined()) net_shift = factor * g.detach();
     }
-    if (!st.empty()) {
-      auto x0_leaf = x0.detach().requires_grad_(true);
-      auto e = weighted(st, x0_leaf, true);
+    // Straight through, the terms act one after the other in the order given, each on the
+    // estimate the straight-through ones before it moved (not the network's: its shift is of
+    // x_t): two Gauss-Newton steps taken from the same estimate and added both fix a violation
+    // they share (measured: speed with comfort alongside, a first 0.1-s step of 26 m/s median
+    // instead of 14).
+    for (const auto* t : st) {
+      auto x0_leaf = (x0.detach() - st_shift).requires_grad_(true);
+      auto e = weighted({t}, x0_leaf, true);
       energy += e.detach().mean().item<double>();
       auto g = torch::autograd::grad({e.sum()}, {x0_leaf}, {}, false, false, true)[0];
-      if (g.defined()) grad = grad + g;
+      if (!g.defined()) continue;
+      auto step = factor * g.detach();
+      step.select(2, 0).zero_();
+      st_shift = st_shift + step;
     }
     torch::NoGradGuard no_grad;
-    auto shift = factor * grad.detach();
+    auto shift = net_shift + st_shift;
     shift.select(2, 0).zero_();  // the current states are re-imposed anyway
     auto std = s.state->std(shift.size(1), shift.options()).unsqueeze(0);  // [1, P', 1, 4]
     auto shift_m = (shift * std).slice(-1, 0, 2).pow(2).sum(-1).sqrt();    // [R, P', 81]

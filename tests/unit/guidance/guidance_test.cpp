@@ -30,15 +30,19 @@ TEST(GuideSpec, ParsesNamesWeightsParametersWindowsAndModes) {
   EXPECT_DOUBLE_EQ(s.params.at("v_low"), 10.0);
   EXPECT_DOUBLE_EQ(s.params.at("v_high"), 14.0);
   EXPECT_FALSE(s.t_max.has_value());
-  // Per-energy defaults: comfort 1e4 (the whole Gauss-Newton step), speed 1000, both straight
-  // through.
+  // Per-energy defaults: comfort and the speed profile 1e4 (the whole Gauss-Newton step), the
+  // mean speed 1000, all straight through.
   auto c = parse_guide_spec("comfort");
   EXPECT_DOUBLE_EQ(c.weight, 1e4);
   EXPECT_TRUE(c.params.empty());
   EXPECT_EQ(*c.mode, GuidanceMode::kStraightThrough);
   auto v = parse_guide_spec("speed");
-  EXPECT_DOUBLE_EQ(v.weight, 1000.0);
+  EXPECT_DOUBLE_EQ(v.weight, 1e4);
   EXPECT_EQ(*v.mode, GuidanceMode::kStraightThrough);
+  EXPECT_DOUBLE_EQ(parse_guide_spec("speed,profile=0").weight, 1000.0);
+  EXPECT_DOUBLE_EQ(parse_guide_spec("speed:2,profile=0").weight, 2.0);
+  EXPECT_NE(make_energy(parse_guide_spec("speed,accel=2"))->to_string().find("2 m/s^2"),
+            std::string::npos);
   EXPECT_EQ(*parse_guide_spec("speed:3,mode=network").mode, GuidanceMode::kThroughNetwork);
   EXPECT_DOUBLE_EQ(parse_guide_spec("collision").weight, 1.0);
   auto d = parse_guide_spec("drivable, omega_d=2 ,t_min=0.01,t_max=0.4,mode=x0");
@@ -82,6 +86,9 @@ TEST(GuideSpec, BadSpecsNameTheBadField) {
   expect_config_error("speed,v_low=nan", "v_low", "not a finite number");
   expect_config_error("speed,v_low=15,v_high=10", "v_high", ">= v_low");
   expect_config_error("speed,,v_low=1", "item 1", "empty");
+  expect_config_error("speed,profile=2", "profile", "0 or 1");
+  expect_config_error("speed,accel=0", "accel", "> 0");
+  expect_config_error("speed,jerk=-1", "jerk", "> 0");
   expect_config_error("collision,r=0", "r", "> 0");
   expect_config_error("drivable,mode=fast", "mode", "network or x0");
   expect_config_error("comfort,t_min=0.5,t_max=0.2", "t_max", "greater than t_min");
@@ -193,7 +200,9 @@ TEST(GuidanceMechanism, TheX0UpdateInBothModesMatchesItsClosedForm) {
   auto dE = [&](const torch::Tensor& x0, bool acceleration_space) {
     auto leaf = x0.detach().clone().requires_grad_(true);
     auto metres = st.inverse(leaf);
-    SpeedEnergy speed(SpeedConfig{10.0, 14.0, 0.1});
+    SpeedConfig mean{10.0, 14.0, 0.1};
+    mean.profile = false;
+    SpeedEnergy speed(mean);
     auto ego = metres.select(1, 0).slice(1, 1);
     auto e = speed({acceleration_space ? acceleration_space_gradient(ego) : ego, {}, nullptr, t});
     auto grad = torch::autograd::grad({e.sum()}, {leaf})[0];
@@ -207,7 +216,7 @@ TEST(GuidanceMechanism, TheX0UpdateInBothModesMatchesItsClosedForm) {
   auto g_xt = g.denoise(x + dE(x0_hat, false), t) - g.denoise(x, t);
   g_xt.select(2, 0).zero_();
   for (auto mode : {GuidanceMode::kStraightThrough, GuidanceMode::kThroughNetwork}) {
-    GuidanceConfig c = GuidanceConfig::from_specs({"speed:1"}, scale, "network");
+    GuidanceConfig c = GuidanceConfig::from_specs({"speed:1,profile=0"}, scale, "network");
     c.energies[0].mode = mode;
     Guidance guidance(c);
     auto out = guidance.hook(GuidanceScene{})(step_for(g, x, t, 0, st));
@@ -242,9 +251,12 @@ TEST(GuidanceMechanism, GuidedSamplingLowersTheFinalEnergyInBothModes) {
   // Through the network the mean-speed gradient (which sits on the last point of a straight
   // plan) is spread over the whole plan by the denoiser's Jacobian. Straight through moves the
   // last point only, which the prior then mostly undoes; it also needs the late window (the
-  // official one): early on the true Jacobian is far from the identity.
+  // official one): early on the true Jacobian is far from the identity. The speed profile's
+  // Gauss-Newton step puts every step on the band (no ego motion here: the band itself).
   for (const auto& [spec, ratio] : std::vector<std::pair<const char*, double>>{
-           {"speed:1,mode=network", 0.25}, {"speed:4,mode=x0,t_max=0.1", 0.95}}) {
+           {"speed:1,mode=network,profile=0", 0.25},
+           {"speed:4,mode=x0,t_max=0.1,profile=0", 0.95},
+           {"speed", 1e-6}}) {
     Guidance guidance(GuidanceConfig::from_specs({spec}, 1.0, "network"));
     auto trace = std::make_shared<GuidanceTrace>();
     auto x0 = sample(g, noise, guidance.hook(GuidanceScene{}, trace));
