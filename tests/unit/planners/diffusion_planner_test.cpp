@@ -269,8 +269,9 @@ TEST_F(DiffusionPlannerTest, GuidanceLowersItsEnergyAndNeedsTheMapForTheDrivable
   const features::FeatureConfig fc;
   const auto sample = features::build_features(features::from_scenario(sc, 30, false, fc), fc);
   DiffusionPlannerConfig c = config();
-  c.guide = {"speed:1,v_low=30,v_high=32,mode=x0,t_max=1"};  // far above what it plans
-  c.guide_scale = 4.0;
+  // Far above what it plans; the speed profile's default weight takes its whole Gauss-Newton
+  // step at every evaluation.
+  c.guide = {"speed,v_low=30,v_high=32,t_max=1"};
   DiffusionPlanner guided(c);
   const DiffusionPlan g = guided.plan_sample(sample, 3'000'000, &sc.map);
   ASSERT_EQ(g.status, sim::PlanStatus::kOk) << g.message;
