@@ -70,7 +70,13 @@ SpeedEnergy::Band SpeedEnergy::band(std::int64_t rows, std::int64_t steps,
   auto t = torch::arange(1, steps + 1, options) * config_.dt_s;
   auto g = torch::where(t <= a / j, 0.5 * j * t * t, a * t - a * a / (2.0 * j)).unsqueeze(0);
   auto v0 = motion.select(1, 0).to(options).detach().unsqueeze(1);  // [R, 1]
-  return {torch::minimum(low, v0 + g), torch::maximum(high, v0 - g)};
+  // Below the band it slides up along the ramp, keeping its width (so the plan can neither lag
+  // behind the ramp nor jump ahead of it by more than the width); above it, down.
+  const double width = config_.v_high_mps - config_.v_low_mps;
+  auto rising = torch::minimum(low, v0 + g), falling = torch::maximum(high, v0 - g);
+  auto below = (v0 < config_.v_low_mps).expand_as(low), above = (v0 > config_.v_high_mps).expand_as(low);
+  return {torch::where(below, rising, torch::where(above, falling - width, low)),
+          torch::where(below, rising + width, torch::where(above, falling, high))};
 }
 
 torch::Tensor SpeedEnergy::gauss_newton_step(const torch::Tensor& ego_in,

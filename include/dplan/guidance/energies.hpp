@@ -60,8 +60,9 @@ class CollisionEnergy final : public Energy {
 /// The speed profile (on, the default): the same excess, squared and averaged, of every step's
 /// speed v_i (its progress along its heading / dt) over a band [lo_i, hi_i] that opens from the
 /// ego's current speed v0 (scene ego_motion; without it the band itself) towards
-/// [v_low, v_high] as fast as a ramp of acceleration `accel` and jerk `jerk` allows:
-/// lo_i = min(v_low, v0 + g(t_i)), hi_i = max(v_high, v0 - g(t_i)), g the ramp's speed change.
+/// [v_low, v_high] as fast as a ramp of acceleration `accel` and jerk `jerk` allows, keeping
+/// its width w = v_high - v_low: below the band lo_i = min(v_low, v0 + g(t_i)), hi_i = lo_i + w;
+/// above it hi_i = max(v_high, v0 - g(t_i)), lo_i = hi_i - w; g the ramp's speed change.
 /// The mean alone can be met by one long first step and a slow rest (measured: 42-91 m in the
 /// first 0.1 s, docs/guidance.md); every step's speed cannot. The profile's energy moves the
 /// plan along its Gauss-Newton step (gauss_newton_step, EnergyInput::newton_metric).

@@ -219,27 +219,37 @@ TEST(SpeedEnergy, TheProfileCannotBeMetByOneLongFirstStep) {
               1e-6);
 }
 
-TEST(SpeedEnergy, TheProfileBandOpensFromTheEgosSpeedAlongAJerkLimitedRamp) {
+TEST(SpeedEnergy, TheProfileBandSlidesFromTheEgosSpeedAlongAJerkLimitedRamp) {
   SpeedEnergy e(SpeedConfig{});  // accel 1.5, jerk 3: g(t) = 1.5 t^2 to t = 0.5, 1.5 t - 0.375
-  GuidanceScene scene;
-  scene.ego_motion = torch::tensor({{7.0, 0.5, 0.0, 0.0}, {17.0, 0.0, 0.0, 0.0}}, kDouble);
-  const auto b = e.band(2, 80, scene.ego_motion, kDouble);
+  const auto b = e.band(3, 80,
+                        torch::tensor({{7.0, 0.5, 0.0, 0.0}, {17.0, 0.0, 0.0, 0.0},
+                                       {12.0, 0.0, 0.0, 0.0}},
+                                      kDouble),
+                        kDouble);
   auto g = [](double t) { return t <= 0.5 ? 1.5 * t * t : 1.5 * t - 0.375; };
   for (int i : {1, 3, 5, 10, 20, 30, 80}) {
     const double t = 0.1 * i;
+    // Below the band it rises with the ramp, 4 m/s wide; above it, it falls; inside it is the
+    // band.
     EXPECT_NEAR(b.low[0][i - 1].item<double>(), std::min(10.0, 7.0 + g(t)), 1e-12) << i;
-    EXPECT_NEAR(b.high[0][i - 1].item<double>(), 14.0, 1e-12) << i;
-    EXPECT_NEAR(b.low[1][i - 1].item<double>(), 10.0, 1e-12) << i;
+    EXPECT_NEAR(b.high[0][i - 1].item<double>(), std::min(10.0, 7.0 + g(t)) + 4.0, 1e-12) << i;
+    EXPECT_NEAR(b.low[1][i - 1].item<double>(), std::max(14.0, 17.0 - g(t)) - 4.0, 1e-12) << i;
     EXPECT_NEAR(b.high[1][i - 1].item<double>(), std::max(14.0, 17.0 - g(t)), 1e-12) << i;
+    EXPECT_NEAR(b.low[2][i - 1].item<double>(), 10.0, 1e-12) << i;
+    EXPECT_NEAR(b.high[2][i - 1].item<double>(), 14.0, 1e-12) << i;
   }
+  GuidanceScene scene;
+  scene.ego_motion = torch::tensor({{7.0, 0.5, 0.0, 0.0}, {17.0, 0.0, 0.0, 0.0}}, kDouble);
   // Holding 7 m/s is penalised only as the ramp pulls away from it; reaching 10 m/s in the
-  // first step is not.
+  // first step is not, jumping to 14 m/s is.
   auto twice = [](const torch::Tensor& plan) { return torch::cat({plan, plan}); };
   auto held = e({twice(straight_plan(7.0)), {}, &scene, 0.0});
   double expected = 0.0;
   for (int i = 1; i <= 80; ++i) expected += std::pow(std::min(10.0, 7.0 + g(0.1 * i)) - 7.0, 2);
   EXPECT_NEAR(held[0].item<double>(), expected / 80, 1e-9);
   EXPECT_LT(e({twice(straight_plan(10.0)), {}, &scene, 0.0})[0].item<double>(), 1e-20);
+  EXPECT_NEAR(e({twice(lunge_plan(1.4, 10.0)), {}, &scene, 0.0})[0].item<double>(),
+              std::pow(14.0 - (7.0 + g(0.1) + 4.0), 2) / 80, 1e-9);
   SpeedConfig off;
   off.use_ego_motion = false;
   EXPECT_NEAR(SpeedEnergy(off)({twice(straight_plan(7.0)), {}, &scene, 0.0})[0].item<double>(),
@@ -265,8 +275,8 @@ TEST(SpeedEnergy, TheProfilesGaussNewtonStepPutsEveryStepOnItsBand) {
     EXPECT_LT(e({moved, {}, &scene, 0.0}).item<double>(), 1e-8);
   }
   // Inside its band a plan does not move.
-  EXPECT_EQ(e.gauss_newton_step(straight_plan(12.0), scene.ego_motion).abs().max().item<double>(),
-            0.0);
+  const auto cruising = torch::tensor({{12.0, 0.0, 0.0, 0.0}}, kDouble);
+  EXPECT_EQ(e.gauss_newton_step(straight_plan(12.0), cruising).abs().max().item<double>(), 0.0);
   // With the metric the value stays and the gradient is the scaled step.
   auto ego = curve.clone().requires_grad_(true);
   EnergyInput in{ego, {}, &scene, 0.0};
