@@ -49,10 +49,12 @@ run comfort-pose $nr --planner diffusion --guide comfort,motion=0
 run collision+comfort $nr --planner diffusion --guide collision --guide comfort
 run collision+comfort-pose $nr --planner diffusion --guide collision --guide comfort,motion=0
 run collision+drivable $nr --planner diffusion --guide collision --guide drivable
-run all-four $nr --planner diffusion --guide collision --guide drivable --guide comfort \
-  --guide speed,v_low=10,v_high=14
+run all-four $nr --planner diffusion --guide collision --guide drivable \
+  --guide speed,v_low=10,v_high=14 --guide comfort
 # Target speed with the lane speed limits masked from the model.
 run no-limits non-reactive --planner diffusion --no-speed-limits
+run no-limits+speed-mean non-reactive --planner diffusion --no-speed-limits \
+  --guide speed,v_low=10,v_high=14,profile=0
 run no-limits+speed non-reactive --planner diffusion --no-speed-limits \
   --guide speed,v_low=10,v_high=14
 run no-limits+speed+comfort non-reactive --planner diffusion --no-speed-limits \
@@ -102,9 +104,14 @@ fi
 echo
 echo "### target speed, speed limits masked (non-reactive)"
 echo
-python3 tools/compare_runs.py "$OUT/unguided-non-reactive" "$OUT/no-limits-non-reactive" \
-  "$OUT/no-limits+speed-non-reactive" "$OUT/no-limits+speed+comfort-non-reactive" \
-  --labels "unguided,limits masked,limits masked + speed,limits masked + speed + comfort"
+# The driven speed past the first 5 s (the ramp from the starting speed) too.
+for after in "" 5; do
+  python3 tools/compare_runs.py "$OUT/unguided-non-reactive" "$OUT/no-limits-non-reactive" \
+    "$OUT/no-limits+speed-mean-non-reactive" "$OUT/no-limits+speed-non-reactive" \
+    "$OUT/no-limits+speed+comfort-non-reactive" ${after:+--after "$after"} \
+    --labels "unguided,limits masked,+ mean speed (profile=0),+ speed profile,+ speed profile + comfort"
+  echo
+done
 
 # Overhead: bench plan latency (median CPU ms, one thread, one sample) per energy and all four.
 echo
@@ -116,8 +123,8 @@ bench_args=(bench plan --json --iterations "${BENCH_ITERATIONS:-15}" --warmup 2 
 [ -n "${CHECKPOINT:-}" ] && bench_args+=(--checkpoint "$CHECKPOINT" --config small)
 [ -z "${CHECKPOINT:-}" ] && bench_args+=(--checkpoint models/dplan-world.dpt --config small)
 base=""
-for g in "" "collision" "collision,mode=x0" "speed" "comfort" "drivable" \
-  "collision drivable comfort speed"; do
+for g in "" "collision" "collision,mode=x0" "speed" "speed,profile=0" "comfort" "drivable" \
+  "collision drivable speed comfort"; do
   args=()
   for e in $g; do args+=(--guide "$e"); done
   out=$("$DPLAN" "${bench_args[@]}" "${args[@]}")

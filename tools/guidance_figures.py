@@ -7,8 +7,9 @@
 Runs `dplan plan` on each scene (same seed for every variant, so the variants differ by the
 guidance alone) and draws:
   guidance_comfort.png  unguided, --guide comfort (motion=1), --guide comfort,motion=0
-  guidance_speed.png    lane speed limits masked: unguided, --guide speed (10-14 m/s band), and
-                        --guide speed with --guide comfort
+  guidance_speed.png    lane speed limits masked: unguided, the mean-speed energy
+                        (--guide speed,profile=0; 10-14 m/s), the speed profile (--guide speed),
+                        and the profile with --guide comfort
 Needs matplotlib and numpy (Debian: python3-matplotlib, python3-numpy).
 """
 import argparse
@@ -100,13 +101,15 @@ def main():
            "Comfort guidance (Gauss-Newton step): planned speed, same noise")
     figure(args, scenes,
            [("limits masked", ["--no-speed-limits"], "k-"),
-            ("limits masked + speed 10-14",
-             ["--no-speed-limits", "--guide", "speed,v_low=10,v_high=14"], "tab:red"),
-            ("limits masked + speed 10-14 + comfort",
+            ("+ mean speed 10-14 (profile=0)",
+             ["--no-speed-limits", "--guide", "speed,v_low=10,v_high=14,profile=0"], "tab:red"),
+            ("+ speed profile 10-14 (the default)",
+             ["--no-speed-limits", "--guide", "speed,v_low=10,v_high=14"], "tab:orange"),
+            ("+ speed profile 10-14 + comfort",
              ["--no-speed-limits", "--guide", "speed,v_low=10,v_high=14", "--guide", "comfort"],
              "tab:purple")],
            os.path.join(args.out, "guidance_speed.png"),
-           "Target-speed guidance (straight through, acceleration space): planned speed",
+           "Target-speed guidance (straight through): planned speed, lane limits masked",
            band=(10.0, 14.0))
 
 
