@@ -140,16 +140,19 @@ torch::Tensor ComfortEnergy::gauss_newton_step(const torch::Tensor& ego_in,
   // d a_lon_i = A_im u_i.
   std::vector<torch::Tensor> jac{
       torch::einsum("ik,km,rkc->rimc", {op.jerk_of_lon_accel, op.accel, op.u})};
-  std::vector<torch::Tensor> res{detail::band_excess(s.lon_jerk, -config_.j_max_mps3, config_.j_max_mps3)};
+  std::vector<torch::Tensor> res{
+      detail::band_excess(s.lon_jerk, -config_.j_max_mps3, config_.j_max_mps3)};
   if (config_.lat_weight > 0.0) {
     const double w = std::sqrt(config_.lat_weight);
     jac.push_back(w * op.accel.unsqueeze(0).unsqueeze(-1) * op.nrm.unsqueeze(2));
-    res.push_back(w * detail::band_excess(s.lat_accel, -config_.a_lat_max_mps2, config_.a_lat_max_mps2));
+    res.push_back(
+        w * detail::band_excess(s.lat_accel, -config_.a_lat_max_mps2, config_.a_lat_max_mps2));
   }
   if (config_.lon_accel_weight > 0.0) {
     const double w = std::sqrt(config_.lon_accel_weight);
     jac.push_back(w * op.accel.unsqueeze(0).unsqueeze(-1) * op.u.unsqueeze(2));
-    res.push_back(w * detail::band_excess(s.lon_accel, config_.a_lon_min_mps2, config_.a_lon_max_mps2));
+    res.push_back(w *
+                  detail::band_excess(s.lon_accel, config_.a_lon_min_mps2, config_.a_lon_max_mps2));
   }
   auto jp = torch::cat(jac, 1).slice(2, op.held);  // [R, rows, T, 2]: the held points drop
   // Holding the signals within their bounds (weight 0.3) matters: solving only for the
@@ -172,15 +175,16 @@ torch::Tensor ComfortEnergy::evaluate(const EnergyInput& in) const {
                     .mean(1);
   }
   if (config_.lon_accel_weight > 0.0) {
-    e = e +
-        config_.lon_accel_weight *
-            detail::band_excess(s.lon_accel, config_.a_lon_min_mps2, config_.a_lon_max_mps2).pow(2).mean(1);
+    e = e + config_.lon_accel_weight *
+                detail::band_excess(s.lon_accel, config_.a_lon_min_mps2, config_.a_lon_max_mps2)
+                    .pow(2)
+                    .mean(1);
   }
   if (!in.newton_metric.defined()) return e;
   // The value stays the energy; the gradient with respect to the positions becomes
   // -step / metric, so that guidance moves the plan along the Gauss-Newton step.
-  return detail::with_step_as_gradient(e, in.ego.slice(-1, 0, 2),
-                                       gauss_newton_step(in.ego, motion), in.newton_metric);
+  return detail::with_step_as_gradient(e, in.ego.slice(-1, 0, 2), gauss_newton_step(in.ego, motion),
+                                       in.newton_metric);
 }
 
 }  // namespace dplan::guidance

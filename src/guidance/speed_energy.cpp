@@ -27,18 +27,19 @@ SpeedEnergy::SpeedEnergy(SpeedConfig config) : config_(config) { config_.validat
 std::string SpeedEnergy::to_string() const {
   if (!config_.profile)
     return fmt::format("speed(mean v in [{}, {}] m/s)", config_.v_low_mps, config_.v_high_mps);
-  return fmt::format("speed(every step's v in [{}, {}] m/s, reached from {} at <= {} m/s^2, {} "
-                     "m/s^3)",
-                     config_.v_low_mps, config_.v_high_mps,
-                     config_.use_ego_motion ? "the ego's speed" : "anywhere", config_.accel_mps2,
-                     config_.jerk_mps3);
+  return fmt::format(
+      "speed(every step's v in [{}, {}] m/s, reached from {} at <= {} m/s^2, {} "
+      "m/s^3)",
+      config_.v_low_mps, config_.v_high_mps,
+      config_.use_ego_motion ? "the ego's speed" : "anywhere", config_.accel_mps2,
+      config_.jerk_mps3);
 }
 
 namespace {
 
 // [R, T, 2] each step's displacement (current pose first) and [R, T, 2] the unit headings.
 std::pair<torch::Tensor, torch::Tensor> steps_and_headings(const torch::Tensor& ego) {
-  auto xy = ego.slice(-1, 0, 2);                                        // [R, T, 2]
+  auto xy = ego.slice(-1, 0, 2);                                          // [R, T, 2]
   auto path = torch::cat({torch::zeros_like(xy.slice(1, 0, 1)), xy}, 1);  // current pose first
   return {path.slice(1, 1) - path.slice(1, 0, -1), detail::unit(ego.slice(-1, 2, 4))};
 }
@@ -74,7 +75,8 @@ SpeedEnergy::Band SpeedEnergy::band(std::int64_t rows, std::int64_t steps,
   // behind the ramp nor jump ahead of it by more than the width); above it, down.
   const double width = config_.v_high_mps - config_.v_low_mps;
   auto rising = torch::minimum(low, v0 + g), falling = torch::maximum(high, v0 - g);
-  auto below = (v0 < config_.v_low_mps).expand_as(low), above = (v0 > config_.v_high_mps).expand_as(low);
+  auto below = (v0 < config_.v_low_mps).expand_as(low),
+       above = (v0 > config_.v_high_mps).expand_as(low);
   return {torch::where(below, rising, torch::where(above, falling - width, low)),
           torch::where(below, rising + width, torch::where(above, falling, high))};
 }

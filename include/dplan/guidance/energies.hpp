@@ -71,8 +71,8 @@ struct SpeedConfig {
   double v_high_mps = 14.0;
   double dt_s = 0.1;
   bool profile = true;
-  double accel_mps2 = 1.5;  ///< the ramp from the current speed (profile)
-  double jerk_mps3 = 3.0;   ///< (profile)
+  double accel_mps2 = 1.5;     ///< the ramp from the current speed (profile)
+  double jerk_mps3 = 3.0;      ///< (profile)
   bool use_ego_motion = true;  ///< ramp from the ego's current speed (profile)
 
   void validate() const;

@@ -221,11 +221,10 @@ TEST(SpeedEnergy, TheProfileCannotBeMetByOneLongFirstStep) {
 
 TEST(SpeedEnergy, TheProfileBandSlidesFromTheEgosSpeedAlongAJerkLimitedRamp) {
   SpeedEnergy e(SpeedConfig{});  // accel 1.5, jerk 3: g(t) = 1.5 t^2 to t = 0.5, 1.5 t - 0.375
-  const auto b = e.band(3, 80,
-                        torch::tensor({{7.0, 0.5, 0.0, 0.0}, {17.0, 0.0, 0.0, 0.0},
-                                       {12.0, 0.0, 0.0, 0.0}},
-                                      kDouble),
-                        kDouble);
+  const auto b = e.band(
+      3, 80,
+      torch::tensor({{7.0, 0.5, 0.0, 0.0}, {17.0, 0.0, 0.0, 0.0}, {12.0, 0.0, 0.0, 0.0}}, kDouble),
+      kDouble);
   auto g = [](double t) { return t <= 0.5 ? 1.5 * t * t : 1.5 * t - 0.375; };
   for (int i : {1, 3, 5, 10, 20, 30, 80}) {
     const double t = 0.1 * i;
@@ -252,8 +251,8 @@ TEST(SpeedEnergy, TheProfileBandSlidesFromTheEgosSpeedAlongAJerkLimitedRamp) {
               std::pow(14.0 - (7.0 + g(0.1) + 4.0), 2) / 80, 1e-9);
   SpeedConfig off;
   off.use_ego_motion = false;
-  EXPECT_NEAR(SpeedEnergy(off)({twice(straight_plan(7.0)), {}, &scene, 0.0})[0].item<double>(),
-              9.0, 1e-9);
+  EXPECT_NEAR(SpeedEnergy(off)({twice(straight_plan(7.0)), {}, &scene, 0.0})[0].item<double>(), 9.0,
+              1e-9);
 }
 
 TEST(SpeedEnergy, TheProfilesGaussNewtonStepPutsEveryStepOnItsBand) {

@@ -253,10 +253,10 @@ TEST(GuidanceMechanism, GuidedSamplingLowersTheFinalEnergyInBothModes) {
   // last point only, which the prior then mostly undoes; it also needs the late window (the
   // official one): early on the true Jacobian is far from the identity. The speed profile's
   // Gauss-Newton step puts every step on the band (no ego motion here: the band itself).
-  for (const auto& [spec, ratio] : std::vector<std::pair<const char*, double>>{
-           {"speed:1,mode=network,profile=0", 0.25},
-           {"speed:4,mode=x0,t_max=0.1,profile=0", 0.95},
-           {"speed", 1e-6}}) {
+  for (const auto& [spec, ratio] :
+       std::vector<std::pair<const char*, double>>{{"speed:1,mode=network,profile=0", 0.25},
+                                                   {"speed:4,mode=x0,t_max=0.1,profile=0", 0.95},
+                                                   {"speed", 1e-6}}) {
     Guidance guidance(GuidanceConfig::from_specs({spec}, 1.0, "network"));
     auto trace = std::make_shared<GuidanceTrace>();
     auto x0 = sample(g, noise, guidance.hook(GuidanceScene{}, trace));
