@@ -59,6 +59,12 @@ run no-limits+speed non-reactive --planner diffusion --no-speed-limits \
   --guide speed,v_low=10,v_high=14
 run no-limits+speed+comfort non-reactive --planner diffusion --no-speed-limits \
   --guide speed,v_low=10,v_high=14 --guide comfort
+has_reactive() { [[ " $MODES " == *" reactive "* ]]; }
+if has_reactive; then
+  run no-limits reactive --planner diffusion --no-speed-limits
+  run no-limits+speed+comfort reactive --planner diffusion --no-speed-limits \
+    --guide speed,v_low=10,v_high=14 --guide comfort
+fi
 
 # The real scenes (REAL_STORE: a store of ../shared/data, see docs/simulation.md), non-reactive.
 if [ -n "${REAL_STORE:-}" ]; then
@@ -111,6 +117,11 @@ for after in "" 5; do
     "$OUT/no-limits+speed+comfort-non-reactive" ${after:+--after "$after"} \
     --labels "unguided,limits masked,+ mean speed (profile=0),+ speed profile,+ speed profile + comfort"
   echo
+  if has_reactive; then
+    python3 tools/compare_runs.py "$OUT/no-limits-reactive" "$OUT/no-limits+speed+comfort-reactive" \
+      ${after:+--after "$after"} --labels "reactive: limits masked,reactive: + speed profile + comfort"
+    echo
+  fi
 done
 
 # Overhead: bench plan latency (median CPU ms, one thread, one sample) per energy and all four.
