@@ -214,8 +214,8 @@ model::GuidanceFn Guidance::hook(GuidanceScene scene,
     // Straight through, the terms act one after the other in the order given, each on the
     // estimate the straight-through ones before it moved (not the network's: its shift is of
     // x_t): two Gauss-Newton steps taken from the same estimate and added both fix a violation
-    // they share (measured: speed with comfort alongside, a first 0.1-s step of 26 m/s median
-    // instead of 14).
+    // they share (measured: speed with comfort alongside, a first 0.1-s step of 26 m/s median;
+    // one after the other 3.0, unguided 5.7).
     for (const auto* t : st) {
       auto x0_leaf = (x0.detach() - st_shift).requires_grad_(true);
       auto e = weighted({t}, x0_leaf, true);

@@ -2,6 +2,7 @@
 #include <torch/torch.h>
 
 #include <cmath>
+#include <utility>
 
 #include "dplan/core/error.hpp"
 #include "dplan/guidance/energies.hpp"
@@ -101,8 +102,9 @@ torch::Tensor SpeedEnergy::gauss_newton_step(const torch::Tensor& ego_in,
 
 torch::Tensor SpeedEnergy::evaluate(const EnergyInput& in) const {
   if (!config_.profile) {
-    auto v = mean_speed(in.ego, config_.dt_s);
-    return torch::relu(v - config_.v_high_mps).pow(2) + torch::relu(config_.v_low_mps - v).pow(2);
+    return detail::band_excess(mean_speed(in.ego, config_.dt_s), config_.v_low_mps,
+                               config_.v_high_mps)
+        .pow(2);
   }
   const torch::Tensor motion =
       config_.use_ego_motion && in.scene != nullptr ? in.scene->ego_motion : torch::Tensor();

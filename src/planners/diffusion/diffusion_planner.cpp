@@ -259,7 +259,8 @@ DiffusionPlan DiffusionPlanner::plan_sample(const features::FeatureSample& sampl
     std::optional<guidance::GuidanceScene> scene;
     if (impl_->guidance) {
       scene = guidance::scene_from_inputs(raw);
-      // The constant inference ego state is not the ego's motion (comfort's motion=1).
+      // The constant inference ego state is not the ego's motion (comfort's and the speed
+      // profile's motion=1).
       if (config_.features.inference_ego_state) scene->ego_motion = torch::Tensor();
       if (impl_->guidance->needs_map()) {
         if (map == nullptr) throw Error("drivable-area guidance needs the map");
