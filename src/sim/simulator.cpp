@@ -18,6 +18,11 @@ void SimulationConfig::validate() const {
   if (max_duration_s && !(*max_duration_s > 0.0))
     throw ConfigError("simulation", "max_duration_s", "must be > 0");
   if (vehicle) vehicle->validate();
+  if (start_perturbation) {
+    const auto& q = *start_perturbation;
+    if (!std::isfinite(q.lateral_m) || !std::isfinite(q.heading_rad) || !std::isfinite(q.speed_mps))
+      throw ConfigError("simulation", "start_perturbation", "must be finite");
+  }
 }
 
 namespace {
@@ -116,6 +121,14 @@ SimulationHistory simulate(const scenario::Scenario& sc, Planner& planner,
   planner.initialize(init);
 
   EgoDynamicState ego = EgoDynamicState::from_log(sc.ego.states[start], sc.timestamps_us[start]);
+  if (cfg.start_perturbation) {
+    const StartPerturbation& q = *cfg.start_perturbation;
+    const double h0 = ego.rear_axle.heading;
+    ego.rear_axle.x -= q.lateral_m * std::sin(h0);
+    ego.rear_axle.y += q.lateral_m * std::cos(h0);
+    ego.rear_axle.heading = h0 + q.heading_rad;
+    ego.v_lon = std::max(0.0, ego.v_lon + q.speed_mps);
+  }
   std::optional<Trajectory> previous;
   const std::size_t iterations = n - 1;
   h.ego.reserve(iterations);
@@ -139,6 +152,7 @@ SimulationHistory simulate(const scenario::Scenario& sc, Planner& planner,
     PlannerOutput out = planner.compute_trajectory(input);
     h.plan_seconds.push_back(
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    if (cfg.observer) cfg.observer(StepView{sc, cfg.mode, i, step, init, input, out});
     h.plan_status.push_back(out.status);
     h.plan_messages.push_back(out.message);
     h.ego.push_back(ego);

@@ -6,6 +6,7 @@
 //   // h.ego[i], h.observations[i]: iteration i = 0 .. N-2, as nuPlan's history
 #pragma once
 
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -14,6 +15,28 @@
 #include "dplan/sim/planner.hpp"
 
 namespace dplan::sim {
+
+/// What a per-step observer sees: the simulation state at one iteration, the planner's input
+/// and initialisation (what it was given) and its output (what it returned), before the
+/// controller moves the ego.
+struct StepView {
+  const scenario::Scenario& scenario;
+  ObservationMode mode;
+  std::size_t iteration;  ///< 0 .. N-2
+  std::size_t step;       ///< scenario step of this iteration
+  const PlannerInitialization& init;
+  const PlannerInput& input;
+  const PlannerOutput& output;
+};
+using StepObserver = std::function<void(const StepView&)>;
+
+/// A change of the ego's starting state (rollouts from states the log never shows): a shift
+/// along the ego's left normal, a heading change and a speed change (clamped at 0).
+struct StartPerturbation {
+  double lateral_m = 0.0;
+  double heading_rad = 0.0;
+  double speed_mps = 0.0;
+};
 
 struct SimulationConfig {
   ObservationMode mode = ObservationMode::kNonReactive;
@@ -28,6 +51,9 @@ struct SimulationConfig {
   BicycleModelConfig motion_model;
   std::size_t history_length = 22;  ///< states in the planner's buffer (2.1 s at 10 Hz)
   bool record_plans = false;        ///< keep every planner output in the history
+  /// Called after every planner call (not copied into the history); may throw to abort.
+  StepObserver observer;
+  std::optional<StartPerturbation> start_perturbation;
   void validate() const;
 };
 
