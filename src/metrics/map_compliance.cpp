@@ -19,7 +19,8 @@ double mean_dt_us(const std::vector<std::int64_t>& time_us) {
 }
 
 MetricResult drivable_area_compliance(const EgoSeries& ego, const LaneContext& lanes,
-                                      const RouteQuery& query, const MetricsConfig& cfg) {
+                                      const RouteQuery& query, const MetricsConfig& cfg,
+                                      std::optional<std::size_t>* first_far) {
   MetricResult r;
   r.name = kDrivableAreaCompliance;
   const scenario::Map& map = query.map();
@@ -44,7 +45,10 @@ MetricResult drivable_area_compliance(const EgoSeries& ego, const LaneContext& l
       if (!center.empty() && to_center < threshold) continue;
       const double to_area = map.distance_to_layer(scenario::Layer::kDrivableArea, corner);
       if (std::isfinite(to_area)) max_distance = std::max(max_distance, to_area);
-      if (!std::isfinite(to_area) || to_area >= threshold) far = true;
+      if (!std::isfinite(to_area) || to_area >= threshold) {
+        if (!far && first_far != nullptr) *first_far = i;
+        far = true;
+      }
     }
     frames_outside += outside ? 1 : 0;
   }

@@ -101,6 +101,27 @@ double combine_scores(const std::vector<MetricResult>& metrics, const MetricsCon
   return product * (weights != 0.0 ? weighted / weights : 0.0);
 }
 
+namespace {
+
+// The first frame whose centre is on no lane of a route roadblock, once the ego was on one.
+std::optional<std::size_t> first_off_route(const detail::LaneContext& lanes,
+                                           const scenario::Scenario& sc) {
+  if (sc.route.roadblock_ids.empty()) return std::nullopt;
+  const std::unordered_set<scenario::ElementId> route(sc.route.roadblock_ids.begin(),
+                                                      sc.route.roadblock_ids.end());
+  bool was_on = false;
+  for (std::size_t i = 0; i < lanes.ego_driven_route.size(); ++i) {
+    bool on = false;
+    for (const scenario::Lane* l : lanes.ego_driven_route[i])
+      on = on || route.count(l->roadblock_id) > 0;
+    if (on) was_on = true;
+    if (!on && was_on) return i;
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
 ScenarioScore score_scenario(const sim::SimulationHistory& h, const scenario::Scenario& sc,
                              const MetricsConfig& cfg) {
   cfg.validate();
@@ -148,7 +169,7 @@ ScenarioScore score_scenario(const sim::SimulationHistory& h, const scenario::Sc
   const bool have_collisions = collision_result.score.has_value();
   out.metrics.push_back(std::move(collision_result));
   out.metrics.push_back(with_lanes(kDrivableAreaCompliance, [&](const detail::LaneContext& l) {
-    return detail::drivable_area_compliance(ego, l, query, cfg);
+    return detail::drivable_area_compliance(ego, l, query, cfg, &out.onsets.off_drivable_area);
   }));
   out.metrics.push_back(with_lanes(kDrivingDirectionCompliance, [&](const detail::LaneContext& l) {
     return detail::driving_direction_compliance(ego, l, cfg);
@@ -174,9 +195,25 @@ ScenarioScore score_scenario(const sim::SimulationHistory& h, const scenario::Sc
   out.metrics.push_back(
       run(kEgoIsComfortable, [&] { return detail::ego_is_comfortable(ego, h.vehicle, cfg); }));
 
+  if (!collisions.at_fault_timestamps.empty()) {
+    const std::int64_t t = *std::min_element(collisions.at_fault_timestamps.begin(),
+                                             collisions.at_fault_timestamps.end());
+    const auto it = std::lower_bound(ego.time_us.begin(), ego.time_us.end(), t);
+    out.onsets.at_fault_collision = static_cast<std::size_t>(it - ego.time_us.begin());
+  }
+  if (lanes) out.onsets.off_route = first_off_route(*lanes, sc);
+
   out.stats["ambiguous_lane_lookups"] = static_cast<double>(query.ambiguous_lookups());
   out.score = combine_scores(out.metrics, cfg);
   return out;
+}
+
+std::optional<std::size_t> FailureOnsets::first() const {
+  std::optional<std::size_t> f;
+  for (const auto& o : {at_fault_collision, off_drivable_area, off_route}) {
+    if (o && (!f || *o < *f)) f = o;
+  }
+  return f;
 }
 
 Aggregate aggregate(const std::vector<ScenarioScore>& scores) {

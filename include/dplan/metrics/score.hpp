@@ -42,6 +42,21 @@ struct MetricResult {
   std::string error;                    ///< why the score is missing
 };
 
+/// Where a closed-loop run's failures began, as history iterations (0 .. N-2); nullopt where
+/// the failure never happened. For diagnostics and for weighting aggregated training samples.
+struct FailureOnsets {
+  /// The first at-fault collision (the ones no_ego_at_fault_collisions counts).
+  std::optional<std::size_t> at_fault_collision;
+  /// The first frame with a footprint corner far outside the drivable area (the frames that
+  /// fail drivable_area_compliance).
+  std::optional<std::size_t> off_drivable_area;
+  /// The first frame whose centre lies on no lane or connector of a route roadblock, after the
+  /// ego had been on the route (a scenario with no route never leaves it).
+  std::optional<std::size_t> off_route;
+  /// The earliest of the three, nullopt when none happened.
+  std::optional<std::size_t> first() const;
+};
+
 struct ScenarioScore {
   std::string scenario_id;
   std::vector<std::string> tags;  ///< the scenario's tags (its scenario types)
@@ -49,6 +64,7 @@ struct ScenarioScore {
   double score = 0.0;  ///< in [0, 1]
   /// About the inputs: "num_samples", "ambiguous_lane_lookups" (points in two lanes).
   std::map<std::string, double> stats;
+  FailureOnsets onsets;
 
   const MetricResult* find(const std::string& name) const;
   /// The metric's score, nullopt when it is missing or None.

@@ -79,8 +79,10 @@ MetricResult time_to_collision_within_bound(const sim::SimulationHistory& histor
                                             const EgoSeries& ego, const LaneContext& lanes,
                                             const CollisionContext& collisions,
                                             const RouteQuery& query, const MetricsConfig& cfg);
+/// `first_far` (when given) receives the first frame with a corner far outside the area.
 MetricResult drivable_area_compliance(const EgoSeries& ego, const LaneContext& lanes,
-                                      const RouteQuery& query, const MetricsConfig& cfg);
+                                      const RouteQuery& query, const MetricsConfig& cfg,
+                                      std::optional<std::size_t>* first_far = nullptr);
 MetricResult driving_direction_compliance(const EgoSeries& ego, const LaneContext& lanes,
                                           const MetricsConfig& cfg);
 MetricResult speed_limit_compliance(const EgoSeries& ego, const LaneContext& lanes,
