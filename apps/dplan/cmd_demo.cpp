@@ -22,6 +22,7 @@
 #include "dplan/features/feature_builder.hpp"
 #include "dplan/features/feature_input.hpp"
 #include "dplan/planners/diffusion_planner.hpp"
+#include "dplan/runner/runner.hpp"
 #include "dplan/scenario/store.hpp"
 #include "dplan/viz/renderer.hpp"
 #include "dplan/viz/report.hpp"
@@ -44,19 +45,6 @@ struct DemoOptions {
   std::int64_t samples = 8;
   bool multimodal = false;
 };
-
-std::string shell_quote(const std::string& s) {
-  std::string q = "'";
-  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return q + "'";
-}
-
-fs::path self_executable() {
-  std::error_code ec;
-  const fs::path p = fs::read_symlink("/proc/self/exe", ec);
-  if (ec) throw Error("cannot find the dplan executable (/proc/self/exe): " + ec.message());
-  return p;
-}
 
 // DIR/world.db, built with the tiny preset's benchmark split when missing.
 fs::path ensure_store(const DemoOptions& o) {
@@ -96,7 +84,8 @@ std::vector<scenario::StoreEntry> pick_scenarios(const fs::path& store, int n) {
   }
   for (const auto& e : all) {
     if (static_cast<int>(picked.size()) >= n) break;
-    if (std::none_of(picked.begin(), picked.end(), [&](const auto& p) { return p.id == e.id; })) picked.push_back(e);
+    if (std::none_of(picked.begin(), picked.end(), [&](const auto& p) { return p.id == e.id; }))
+      picked.push_back(e);
   }
   return picked;
 }
@@ -109,8 +98,8 @@ viz::Path path_of(const std::vector<geometry::Pose2>& poses) {
 
 // The logged scene at the scenario's current step with the Diffusion Planner's plan, K samples
 // and the neighbours' predictions.
-void render_plan(const scenario::Scenario& sc, planners::DiffusionPlanner& planner, const fs::path& file,
-                 const std::string& subtitle) {
+void render_plan(const scenario::Scenario& sc, planners::DiffusionPlanner& planner,
+                 const fs::path& file, const std::string& subtitle) {
   const features::FeatureConfig& fc = planner.config().features;
   const auto step = static_cast<std::size_t>(sc.current_step);
   const auto sample = features::build_features(features::from_scenario(sc, step, false, fc), fc);
@@ -120,7 +109,8 @@ void render_plan(const scenario::Scenario& sc, planners::DiffusionPlanner& plann
   scene.subtitle = subtitle;
   if (plan.status == sim::PlanStatus::kOk) {
     scene.overlay.plan = path_of(plan.ego);
-    for (std::size_t k = 1; k < plan.samples.size(); ++k) scene.overlay.candidates.push_back(path_of(plan.samples[k]));
+    for (std::size_t k = 1; k < plan.samples.size(); ++k)
+      scene.overlay.candidates.push_back(path_of(plan.samples[k]));
     for (const auto& p : plan.predictions) scene.overlay.predictions.push_back(path_of(p.poses));
   } else {
     scene.subtitle += " (plan: " + plan.message + ")";
@@ -143,18 +133,22 @@ int run_demo(const DemoOptions& o) {
   std::string ids;
   for (const auto& e : picked) ids += (ids.empty() ? "" : ",") + e.id;
 
-  // Closed loop, one `dplan simulate` per planner (the same code path users run).
-  const fs::path exe = self_executable();
+  // Closed loop per planner, through the library runner `dplan simulate` uses.
   std::vector<fs::path> runs;
   for (const std::string planner_name : {"diffusion", "pdm-closed", "idm"}) {
     const fs::path run = out / "runs" / planner_name;
     fs::remove_all(run);
-    std::string cmd = shell_quote(exe.string()) + " simulate -q --store " + shell_quote(store.string()) +
-                      " --scenarios " + shell_quote(ids) + " --planner " + planner_name + " --record-plans -j " +
-                      std::to_string(std::max(1, o.jobs)) + " --out " + shell_quote(run.string());
-    if (planner_name == "diffusion") cmd += " --checkpoint " + shell_quote(checkpoint);
-    std::cerr << fmt::format("demo: closed loop, {} on {} scenarios ...\n", planner_name, picked.size());
-    if (std::system(cmd.c_str()) != 0) throw Error("demo: `dplan simulate --planner " + planner_name + "` failed");
+    runner::RunSpec spec;
+    spec.store = store.string();
+    spec.entries = picked;
+    spec.planner = planner_name;
+    if (planner_name == "diffusion") spec.planner_options.checkpoint = checkpoint;
+    spec.sim.record_plans = true;
+    spec.jobs = std::max(1, o.jobs);
+    spec.out = run;
+    std::cerr << fmt::format("demo: closed loop, {} on {} scenarios ...\n", planner_name,
+                             picked.size());
+    (void)runner::run(spec);
     runs.push_back(run);
   }
 
@@ -181,15 +175,16 @@ int run_demo(const DemoOptions& o) {
   for (const auto& run : runs) {
     std::ifstream in(run / "summary.json");
     const json j = json::parse(in);
-    std::cout << fmt::format("{:<12} {:>8.2f} {:>10}\n", j.value("planner", run.filename().string()),
-                             j.value("score", 0.0), j.value("num_scenarios", 0));
+    std::cout << fmt::format("{:<12} {:>8.2f} {:>10}\n",
+                             j.value("planner", run.filename().string()), j.value("score", 0.0),
+                             j.value("num_scenarios", 0));
   }
   const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  std::cout << fmt::format("\nnon-reactive closed loop on {} benchmark scenarios of {}; model {}\n", picked.size(),
-                           store.string(), checkpoint);
-  std::cout << fmt::format("scenes:  {}\nreport:  {}  ({} scenarios, {} animations)\ndone in {:.0f} s\n",
-                           (out / "scenes").string(), report.index.string(), report.scenarios, report.animations,
-                           secs);
+  std::cout << fmt::format("\nnon-reactive closed loop on {} benchmark scenarios of {}; model {}\n",
+                           picked.size(), store.string(), checkpoint);
+  std::cout << fmt::format(
+      "scenes:  {}\nreport:  {}  ({} scenarios, {} animations)\ndone in {:.0f} s\n",
+      (out / "scenes").string(), report.index.string(), report.scenarios, report.animations, secs);
   return kOk;
 }
 
@@ -206,7 +201,8 @@ int run_multimodal(const DemoOptions& o) {
     f.tag = tag;
     for (const auto& e : s.list(f)) candidates.push_back(e);
   }
-  if (candidates.empty()) throw DataError(store.string(), "tags", "no scenario at an intersection (starting_*_turn)");
+  if (candidates.empty())
+    throw DataError(store.string(), "tags", "no scenario at an intersection (starting_*_turn)");
   const scenario::Scenario sc = s.load(candidates.front().id);
   for (const bool route : {false, true}) {
     planners::DiffusionPlannerConfig pc;
@@ -225,17 +221,22 @@ int run_multimodal(const DemoOptions& o) {
 
 void register_demo(CLI::App& app, Action& action) {
   auto opt = std::make_shared<DemoOptions>();
-  auto* cmd = app.add_subcommand("demo", "The one-command tour: closed loop, renders, videos, HTML report");
+  auto* cmd =
+      app.add_subcommand("demo", "The one-command tour: closed loop, renders, videos, HTML report");
   auto common = [&](CLI::App* c) {
     c->add_option("--out", opt->out, "Output directory")->capture_default_str();
     c->add_option("--checkpoint", opt->checkpoint, "Model (default: the shipped one)");
-    c->add_option("--store", opt->store, "Scenario store (default: OUT/world.db, built if missing)");
-    c->add_option("--samples", opt->samples, "Sampled plans drawn per scene")->capture_default_str();
+    c->add_option("--store", opt->store,
+                  "Scenario store (default: OUT/world.db, built if missing)");
+    c->add_option("--samples", opt->samples, "Sampled plans drawn per scene")
+        ->capture_default_str();
     c->add_option("--jobs,-j", opt->jobs, "Parallel simulations")->capture_default_str();
   };
   common(cmd);
-  cmd->add_option("--scenarios", opt->scenarios, "Benchmark scenarios per planner")->capture_default_str();
-  auto* mm = cmd->add_subcommand("multimodal", "K samples at an intersection without and with the route");
+  cmd->add_option("--scenarios", opt->scenarios, "Benchmark scenarios per planner")
+      ->capture_default_str();
+  auto* mm =
+      cmd->add_subcommand("multimodal", "K samples at an intersection without and with the route");
   common(mm);
   cmd->callback([opt, cmd, &action] {
     if (cmd->got_subcommand("multimodal")) return;
