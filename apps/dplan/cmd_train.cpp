@@ -26,6 +26,7 @@ struct TrainCliOptions {
   double lr = 0.0;
   std::string model;
   std::string val_data;
+  std::string init_weights;
   std::string val_split;
   std::size_t max_scenarios = 0;
   std::int64_t checkpoint_every = 0;
@@ -54,6 +55,7 @@ int run_train(const TrainCliOptions& o) {
   if (o.lr > 0.0) cfg.lr = o.lr;
   if (!o.model.empty()) cfg.model = o.model;
   if (!o.val_data.empty()) cfg.val_data = o.val_data;
+  if (!o.init_weights.empty()) cfg.init_weights = o.init_weights;
   if (!o.val_split.empty()) cfg.val_split = o.val_split;
   if (o.max_scenarios > 0) cfg.max_scenarios = o.max_scenarios;
   if (o.checkpoint_every > 0) cfg.checkpoint_every = o.checkpoint_every;
@@ -97,6 +99,9 @@ void register_train(CLI::App& app, Action& action) {
   cmd->add_option("--workers", o->workers, "Feature-building threads");
   cmd->add_option("--lr", o->lr, "Base learning rate");
   cmd->add_option("--model", o->model, "Model config (paper, small, tiny)");
+  cmd->add_option(
+      "--init-weights", o->init_weights,
+      "Start from this checkpoint's weights (its EMA copy when it has one), not random");
   cmd->add_option("--val-data", o->val_data,
                   "Validation store or .npz directory (default: the training store)");
   cmd->add_option("--val-split", o->val_split, "Validation split (default val)");

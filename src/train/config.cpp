@@ -65,6 +65,7 @@ std::string TrainConfig::to_json() const {
   j["stride_steps"] = stride_steps;
   j["max_scenarios"] = max_scenarios;
   j["max_val_samples"] = max_val_samples;
+  if (!init_weights.empty()) j["init_weights"] = init_weights;
   j["workers"] = workers;
   j["model"] = model;
   j["dropout"] = dropout;
@@ -121,6 +122,7 @@ TrainConfig TrainConfig::from_json(const std::string& text, const std::string& o
                                               "stride_steps",
                                               "max_scenarios",
                                               "max_val_samples",
+                                              "init_weights",
                                               "workers",
                                               "model",
                                               "dropout",
@@ -155,6 +157,7 @@ TrainConfig TrainConfig::from_json(const std::string& text, const std::string& o
   get(j, "stride_steps", c.stride_steps);
   get(j, "max_scenarios", c.max_scenarios);
   get(j, "max_val_samples", c.max_val_samples);
+  get(j, "init_weights", c.init_weights);
   get(j, "workers", c.workers);
   get(j, "model", c.model);
   get(j, "dropout", c.dropout);

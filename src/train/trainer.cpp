@@ -168,6 +168,13 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
   const model::Normalization norm = model::Normalization::official();
   // Seeds per the official code: 3407 + rank for the stochastic parts; the same weights everywhere.
   model::DiffusionPlanner net(mcfg, cfg.seed);
+  if (!cfg.init_weights.empty() && !resume) {
+    const model::Checkpoint init = model::load_checkpoint(cfg.init_weights);
+    if (!(init.config == mcfg))
+      throw ConfigError(cfg.init_weights, "config",
+                        "the checkpoint's model config differs from the run's (" + cfg.model + ")");
+    model::load_state_dict(*net, init.inference_weights(), cfg.init_weights);
+  }
   net->to(device);
   net->train();
   at::Generator drop_gen =

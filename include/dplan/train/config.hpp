@@ -25,6 +25,10 @@ struct TrainConfig {
   std::size_t max_scenarios = 0;  ///< 0 = all
   std::size_t max_val_samples = 256;
   int workers = 2;  ///< feature-building threads
+  /// A dplan checkpoint whose weights (its EMA copy when it has one) start a new run, weights
+  /// and EMA alike (fine-tuning; data aggregation rounds). Its model config must match. "" =
+  /// random initial weights, as the official code.
+  std::string init_weights;
   // ---- model ----
   std::string model = "small";   ///< ModelConfig name ("paper", "small", "tiny")
   bool dropout = true;           ///< false: every dropout / DropPath rate 0 (ablation)
