@@ -24,7 +24,8 @@ include(unit/io/fuzz.cmake)
 foreach(fragment unit/metrics/metrics.cmake unit/sim/sim.cmake unit/planners/planners.cmake
                  unit/planners/pdm.cmake unit/planners/diffusion.cmake unit/features/features.cmake unit/model/model.cmake
                  unit/diffusion/diffusion.cmake unit/world/world.cmake unit/train/train.cmake
-                 unit/viz/viz.cmake unit/guidance/guidance.cmake golden/golden.cmake)
+                 unit/viz/viz.cmake unit/guidance/guidance.cmake golden/golden.cmake
+                 unit/runner/runner.cmake unit/aggregate/aggregate.cmake)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${fragment})
     include(${fragment})
   endif()
