@@ -5,8 +5,10 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <fstream>
 #include <iostream>
 #include <memory>
+#include <nlohmann/json.hpp>
 
 #include "commands.hpp"
 #include "dplan/core/error.hpp"
@@ -34,6 +36,7 @@ struct RenderCliOptions {
   bool no_legend = false;
   std::string out;
   bool quiet = false;
+  bool at_failure = false;
 };
 
 std::string lower_extension(const fs::path& p) {
@@ -43,7 +46,7 @@ std::string lower_extension(const fs::path& p) {
   return e;
 }
 
-int run_render(const RenderCliOptions& opt) {
+int run_render(RenderCliOptions opt) {
   const fs::path out(opt.out);
   const std::string ext = lower_extension(out);
   const bool animation = ext == ".gif" || ext == ".mp4";
@@ -68,6 +71,29 @@ int run_render(const RenderCliOptions& opt) {
   if (!opt.run.empty()) {
     run = viz::read_run_history(opt.run, opt.scenario, sc);
     if (!run->note.empty() && !opt.quiet) std::cerr << "render: note: " << run->note << '\n';
+  }
+  std::string failure_note;
+  if (opt.at_failure) {
+    // The iteration where the run's first failure began (scenarios/<id>.json failure_onsets).
+    if (!run) throw ConfigError("command line", "--at-failure", "needs --run");
+    const fs::path file = fs::path(opt.run) / "scenarios" / (opt.scenario + ".json");
+    std::ifstream in(file);
+    nlohmann::json j;
+    try {
+      j = nlohmann::json::parse(in);
+    } catch (const std::exception& e) {
+      throw DataError(file.string(), "", std::string("malformed JSON: ") + e.what());
+    }
+    if (!j.contains("failure_onsets"))
+      throw DataError(file.string(), "failure_onsets", "missing (a run of an older dplan)");
+    std::optional<std::size_t> first;
+    for (const auto& [kind, v] : j["failure_onsets"].items()) {
+      if (v.is_null() || (first && v.get<std::size_t>() >= *first)) continue;
+      first = v.get<std::size_t>();
+      failure_note = kind;
+    }
+    if (!first) throw DataError(file.string(), "failure_onsets", "the run did not fail");
+    opt.step = static_cast<int>(run->history.start_step + *first);
   }
 
   if (animation) {
@@ -127,6 +153,7 @@ int run_render(const RenderCliOptions& opt) {
     scene = viz::scene_at_iteration(sc, h, it);
     scene.subtitle = fmt::format("{}, iteration {} of {}", viz::read_run_summary(opt.run).label(),
                                  it, h.ego.size() - 1);
+    if (!failure_note.empty()) scene.subtitle += ": " + failure_note + " begins";
   } else {
     const std::size_t k = opt.step >= 0 ? static_cast<std::size_t>(opt.step)
                                         : static_cast<std::size_t>(std::max(0, sc.current_step));
@@ -158,6 +185,9 @@ void register_render(CLI::App& app, Action& action) {
       ->default_val(45.0);
   cmd->add_option("--every", opt->every, "Animations: every N-th step")->default_val(1);
   cmd->add_flag("--no-legend", opt->no_legend, "Leave out the legend");
+  cmd->add_flag("--at-failure", opt->at_failure,
+                "With --run: the iteration where the run's first failure began (an at-fault "
+                "collision, leaving the drivable area or the route)");
   cmd->add_option("--out", opt->out, "Output file: .png, .svg, .pdf, .gif or .mp4 (needs ffmpeg)")
       ->required();
   cmd->add_flag("-q,--quiet", opt->quiet, "Print nothing");
