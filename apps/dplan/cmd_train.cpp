@@ -27,6 +27,7 @@ struct TrainCliOptions {
   std::string model;
   std::string val_data;
   std::string init_weights;
+  std::string output_normalization;
   std::string val_split;
   std::size_t max_scenarios = 0;
   std::int64_t checkpoint_every = 0;
@@ -56,6 +57,7 @@ int run_train(const TrainCliOptions& o) {
   if (!o.model.empty()) cfg.model = o.model;
   if (!o.val_data.empty()) cfg.val_data = o.val_data;
   if (!o.init_weights.empty()) cfg.init_weights = o.init_weights;
+  if (!o.output_normalization.empty()) cfg.output_normalization = o.output_normalization;
   if (!o.val_split.empty()) cfg.val_split = o.val_split;
   if (o.max_scenarios > 0) cfg.max_scenarios = o.max_scenarios;
   if (o.checkpoint_every > 0) cfg.checkpoint_every = o.checkpoint_every;
@@ -102,6 +104,10 @@ void register_train(CLI::App& app, Action& action) {
   cmd->add_option(
       "--init-weights", o->init_weights,
       "Start from this checkpoint's weights (its EMA copy when it has one), not random");
+  cmd->add_option("--output-normalization", o->output_normalization,
+                  "official ((x - 10) / 20 at every step) or per-step (displacements from the "
+                  "current state, scaled per step; docs/training.md)")
+      ->check(CLI::IsMember({"official", "per-step"}));
   cmd->add_option("--val-data", o->val_data,
                   "Validation store or .npz directory (default: the training store)");
   cmd->add_option("--val-split", o->val_split, "Validation split (default val)");

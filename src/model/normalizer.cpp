@@ -126,18 +126,58 @@ torch::Tensor StateNormalizer::std(std::int64_t agents, const torch::TensorOptio
       .to(o.dtype());
 }
 
+namespace {
+
+// Per-step scale of the positions (x, y columns; cos and sin keep 1) for future points
+// k = first .. first + T - 1: [1, 1, T, 4].
+torch::Tensor step_scale(std::int64_t first, std::int64_t t, const torch::TensorOptions& o) {
+  auto k = torch::arange(first, first + t, o.dtype(torch::kFloat));
+  auto s = (k / 80.0).clamp_min(1.0 / 16.0).view({1, 1, t, 1});
+  auto ones = torch::ones({1, 1, t, 2}, o.dtype(torch::kFloat));
+  return torch::cat({s.expand({1, 1, t, 2}), ones}, -1).to(o.dtype());
+}
+
+}  // namespace
+
 torch::Tensor StateNormalizer::apply(const torch::Tensor& x) const {
   TORCH_CHECK(x.dim() == 4 && x.size(3) == 4, "StateNormalizer: expected [B, P, T, 4], got ",
               x.sizes());
+  TORCH_CHECK(!per_step, "StateNormalizer: per-step normalisation needs the current states");
   const auto p = x.size(1);
   return (x - mean(p, x.options())) / std(p, x.options());
+}
+
+torch::Tensor StateNormalizer::apply(const torch::Tensor& future,
+                                     const torch::Tensor& current_normalized) const {
+  TORCH_CHECK(future.dim() == 4 && future.size(3) == 4,
+              "StateNormalizer: expected [B, P, T, 4], got ", future.sizes());
+  const auto p = future.size(1);
+  if (!per_step) return (future - mean(p, future.options())) / std(p, future.options());
+  TORCH_CHECK(current_normalized.dim() == 3 && current_normalized.size(1) == p,
+              "StateNormalizer: current states must be [B, P, 4], got ",
+              current_normalized.sizes());
+  const auto m = mean(p, future.options());
+  const auto sd = std(p, future.options());
+  // The current position in metres (x, y; cos and sin are not displaced).
+  auto now = (current_normalized.unsqueeze(2) * sd + m);
+  now = torch::cat({now.slice(-1, 0, 2), torch::zeros_like(now.slice(-1, 2))}, -1);
+  const auto centre = torch::cat({torch::zeros_like(m.slice(-1, 0, 2)), m.slice(-1, 2)}, -1);
+  return (future - now - centre) / (sd * step_scale(1, future.size(2), future.options()));
 }
 
 torch::Tensor StateNormalizer::inverse(const torch::Tensor& x) const {
   TORCH_CHECK(x.dim() == 4 && x.size(3) == 4, "StateNormalizer: expected [B, P, T, 4], got ",
               x.sizes());
   const auto p = x.size(1);
-  return x * std(p, x.options()) + mean(p, x.options());
+  if (!per_step) return x * std(p, x.options()) + mean(p, x.options());
+  TORCH_CHECK(x.size(2) >= 2, "StateNormalizer: per-step inverse needs the current state first");
+  const auto m = mean(p, x.options());
+  const auto sd = std(p, x.options());
+  auto now_full = x.slice(2, 0, 1) * sd + m;  // [B, P, 1, 4] metres
+  auto now = torch::cat({now_full.slice(-1, 0, 2), torch::zeros_like(now_full.slice(-1, 2))}, -1);
+  const auto centre = torch::cat({torch::zeros_like(m.slice(-1, 0, 2)), m.slice(-1, 2)}, -1);
+  auto fut = x.slice(2, 1) * (sd * step_scale(1, x.size(2) - 1, x.options())) + now + centre;
+  return torch::cat({now_full, fut}, 2);
 }
 
 // ---- JSON --------------------------------------------------------------------------------------
@@ -192,8 +232,15 @@ Normalization Normalization::from_json(const std::string& json, const std::strin
   } else {
     if (!j.contains("ego") || !j.contains("neighbor"))
       throw DataError(origin, "ego", "normalization.json needs 'ego' and 'neighbor'");
+    if (j.contains("state_per_step")) {
+      if (!j["state_per_step"].is_boolean())
+        throw DataError(origin, "state_per_step", "expected true or false");
+      n.state.per_step = j["state_per_step"].get<bool>();
+    }
     for (const auto& [key, v] : j.items()) {
+      if (key == "state_per_step") continue;
       auto f = parse_feature(v, origin, key);
+      if (key == "state_per_step") continue;
       if (key == "ego") {
         n.state.ego = f;
       } else if (key == "neighbor") {
@@ -220,6 +267,7 @@ std::string Normalization::to_json() const {
   j["ego"] = feature_json(state.ego);
   j["neighbor"] = feature_json(state.neighbor);
   for (const auto& [key, f] : observation.features) j[key] = feature_json(f);
+  if (state.per_step) j["state_per_step"] = true;
   return j.dump(4) + "\n";
 }
 

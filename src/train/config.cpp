@@ -66,6 +66,7 @@ std::string TrainConfig::to_json() const {
   j["max_scenarios"] = max_scenarios;
   j["max_val_samples"] = max_val_samples;
   if (!init_weights.empty()) j["init_weights"] = init_weights;
+  if (output_normalization != "official") j["output_normalization"] = output_normalization;
   j["workers"] = workers;
   j["model"] = model;
   j["dropout"] = dropout;
@@ -123,6 +124,7 @@ TrainConfig TrainConfig::from_json(const std::string& text, const std::string& o
                                               "max_scenarios",
                                               "max_val_samples",
                                               "init_weights",
+                                              "output_normalization",
                                               "workers",
                                               "model",
                                               "dropout",
@@ -158,6 +160,7 @@ TrainConfig TrainConfig::from_json(const std::string& text, const std::string& o
   get(j, "max_scenarios", c.max_scenarios);
   get(j, "max_val_samples", c.max_val_samples);
   get(j, "init_weights", c.init_weights);
+  get(j, "output_normalization", c.output_normalization);
   get(j, "workers", c.workers);
   get(j, "model", c.model);
   get(j, "dropout", c.dropout);
@@ -204,6 +207,9 @@ TrainConfig TrainConfig::load(const std::string& path) {
 void TrainConfig::validate() const {
   const std::string o = "training config '" + name + "'";
   if (batch_size < 1) throw ConfigError(o, "batch_size", "must be >= 1");
+  if (output_normalization != "official" && output_normalization != "per-step")
+    throw ConfigError(o, "output_normalization",
+                      "'" + output_normalization + "' is not official or per-step");
   if (epochs < 1) throw ConfigError(o, "epochs", "must be >= 1");
   if (max_steps < 0) throw ConfigError(o, "max_steps", "must be >= 0");
   if (!(lr > 0.0)) throw ConfigError(o, "lr", "must be > 0");

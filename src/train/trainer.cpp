@@ -165,7 +165,8 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
   dist.barrier();
 
   const model::ModelConfig mcfg = model_config(cfg);
-  const model::Normalization norm = model::Normalization::official();
+  model::Normalization norm = model::Normalization::official();
+  norm.state.per_step = cfg.output_normalization == "per-step";
   // Seeds per the official code: 3407 + rank for the stochastic parts; the same weights everywhere.
   model::DiffusionPlanner net(mcfg, cfg.seed);
   if (!cfg.init_weights.empty() && !resume) {

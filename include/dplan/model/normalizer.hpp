@@ -3,9 +3,10 @@
 // of the diffused trajectories. Loaded from a JSON file in the official normalization.json
 // layout (or an official args.json); the official values are built in (models/normalization.json).
 //
-//   Normalization n = Normalization::official();     // or Normalization::load("normalization.json")
-//   ModelInputs in = n.observation.apply(raw);         // padding rows stay 0
-//   torch::Tensor metres = n.state.inverse(x0);        // [B, 11, T, 4] normalized -> metres
+//   Normalization n = Normalization::official();     // or
+//   Normalization::load("normalization.json") ModelInputs in = n.observation.apply(raw);         //
+//   padding rows stay 0 torch::Tensor metres = n.state.inverse(x0);        // [B, 11, T, 4]
+//   normalized -> metres
 #pragma once
 
 #include <torch/types.h>
@@ -41,12 +42,24 @@ class ObservationNormalizer {
 };
 
 /// StateNormalizer: ego row 0, neighbour rows 1..; broadcast over time. [B, P, T, 4].
+///
+/// `per_step` (a dplan option, off in the official model): the future point k (0.1 k s, k = 1
+/// .. 80) is normalised as a displacement from the agent's current position, scaled per step:
+/// x^ = (x_k - x_now) / (std * s_k), s_k = max(k / 80, 1 / 16), so that the 0.1-s point is
+/// measured on a 1.25-m scale instead of the 8-s point's 20 m; cos and sin as official. The
+/// current state (index 0 of an 81-point sequence) keeps the official normalisation.
 class StateNormalizer {
  public:
   FeatureNorm ego, neighbor;  // 4 columns each: x, y, cos, sin
+  bool per_step = false;
 
-  torch::Tensor apply(const torch::Tensor& x) const;    // metres -> normalized (no zero rows)
-  torch::Tensor inverse(const torch::Tensor& x) const;  // normalized -> metres
+  /// metres -> normalized (no zero rows). Official only: per_step needs the current states.
+  torch::Tensor apply(const torch::Tensor& x) const;
+  /// Futures [B, P, T, 4] (metres, points 0.1 .. 0.1 T s) with the current states [B, P, 4]
+  /// in normalized (official) units, as the loss and the solver hold them.
+  torch::Tensor apply(const torch::Tensor& future, const torch::Tensor& current_normalized) const;
+  /// normalized -> metres. With per_step, x must hold the current state at index 0.
+  torch::Tensor inverse(const torch::Tensor& x) const;
   /// [P, 1, 4] mean and std for P agent rows (row 0 ego).
   torch::Tensor mean(std::int64_t agents, const torch::TensorOptions& options) const;
   torch::Tensor std(std::int64_t agents, const torch::TensorOptions& options) const;

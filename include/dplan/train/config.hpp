@@ -34,6 +34,9 @@ struct TrainConfig {
   bool dropout = true;           ///< false: every dropout / DropPath rate 0 (ablation)
   int predicted_neighbors = 10;  ///< jointly denoised neighbours (ablation: fewer)
   bool ego_state_input = false;  ///< ablation: the ego's velocity etc. as an input (ModelConfig)
+  /// "official" ((x - 10) / 20 for every future point) or "per-step" (displacements from the
+  /// current state, scaled per step: model::StateNormalizer::per_step). Stored in the checkpoint.
+  std::string output_normalization = "official";
   // ---- optimisation (the official recipe) ----
   int epochs = 20;
   std::int64_t max_steps = 0;  ///< stop after this many optimiser steps (0 = no limit)

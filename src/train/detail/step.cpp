@@ -65,7 +65,7 @@ diffusion::LossTerms batch_loss(model::DiffusionPlanner& net, const model::Norma
   diffusion::LossBatch b;
   b.current_states = net->current_states(normalized);
   b.neighbor_current_mask = net->neighbor_current_mask(normalized);
-  b.future = norm.state.apply(gt);
+  b.future = norm.state.apply(gt, b.current_states);
   b.neighbor_future_mask = nb_missing;
   b.t = draws.t.to(device);
   b.noise = draws.noise.to(device);

@@ -1,12 +1,13 @@
 // The observation and state normalizers: the official values, zero rows, the round trip, the
 // JSON layouts (normalization.json and args.json) and bad files.
+#include "dplan/model/normalizer.hpp"
+
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
 #include <filesystem>
 
 #include "dplan/core/error.hpp"
-#include "dplan/model/normalizer.hpp"
 #include "support/test_support.hpp"
 #include "unit/model/model_test_util.hpp"
 
@@ -55,6 +56,41 @@ TEST(Normalizer, StateNormalizerRoundTrip) {
   EXPECT_TRUE(all_close(n.state.inverse(y), x, 1e-4));
 }
 
+TEST(Normalizer, PerStepNormalisesDisplacementsOnAScaleGrowingWithTime) {
+  auto n = Normalization::official();
+  n.state.per_step = true;
+  auto future = torch::randn({2, 11, 80, 4}) * 30;
+  auto current_m = torch::randn({2, 11, 4}) * 30;
+  // The current states as the loss holds them: the official normalisation.
+  auto current_n = Normalization::official().state.apply(current_m.unsqueeze(2)).squeeze(2);
+  auto y = n.state.apply(future, current_n);
+  // The 0.1-s point: (x - x_now) / (20 / 16); the 8-s point: (x - x_now) / 20; cos/sin as official.
+  EXPECT_NEAR(y[0][3][0][0].item<double>(),
+              (future[0][3][0][0].item<double>() - current_m[0][3][0].item<double>()) / 1.25, 1e-3);
+  EXPECT_NEAR(y[1][0][79][1].item<double>(),
+              (future[1][0][79][1].item<double>() - current_m[1][0][1].item<double>()) / 20.0,
+              1e-4);
+  EXPECT_NEAR(y[1][2][10][2].item<double>(), future[1][2][10][2].item<double>(), 1e-5);
+  // inverse() reads the current state from index 0 of an 81-point sequence.
+  auto x0 = torch::cat({current_n.unsqueeze(2), y}, 2);
+  auto back = n.state.inverse(x0);
+  EXPECT_TRUE(all_close(back.slice(2, 1), future, 1e-3));
+  EXPECT_TRUE(all_close(back.slice(2, 0, 1).squeeze(2), current_m, 1e-3));
+  // The one-argument apply cannot displace, so it refuses.
+  EXPECT_THROW((void)n.state.apply(future), c10::Error);
+  // Off (the official model): both forms agree with the official formula.
+  auto off = Normalization::official();
+  EXPECT_TRUE(torch::equal(off.state.apply(future, current_n), off.state.apply(future)));
+  // Stored in the JSON layout, absent when off.
+  const auto back_n = Normalization::from_json(n.to_json(), "test");
+  EXPECT_TRUE(back_n.state.per_step);
+  EXPECT_EQ(off.to_json().find("state_per_step"), std::string::npos);
+  EXPECT_THROW(Normalization::from_json(R"({"ego": {"mean": [10, 0, 0, 0], "std": [20, 20, 1, 1]},
+      "neighbor": {"mean": [10, 0, 0, 0], "std": [20, 20, 1, 1]}, "state_per_step": 3})",
+                                        "f"),
+               DataError);
+}
+
 TEST(Normalizer, JsonRoundTripAndTheShippedFile) {
   test::TempDir dir;
   auto n = Normalization::official();
@@ -85,8 +121,9 @@ TEST(Normalizer, ReadsTheArgsJsonLayout) {
 
 TEST(Normalizer, BadFilesNameTheFileAndField) {
   test::TempDir dir;
-  test::write_file(dir / "bad.json", "{\"ego\": {\"mean\": [10, 0, 0, 0], \"std\": [20, 0, 1, 1]},"
-                                     " \"neighbor\": {\"mean\": [10, 0, 0, 0], \"std\": [20, 20, 1, 1]}}");
+  test::write_file(dir / "bad.json",
+                   "{\"ego\": {\"mean\": [10, 0, 0, 0], \"std\": [20, 0, 1, 1]},"
+                   " \"neighbor\": {\"mean\": [10, 0, 0, 0], \"std\": [20, 20, 1, 1]}}");
   try {
     Normalization::load(dir / "bad.json");
     FAIL();
@@ -96,8 +133,9 @@ TEST(Normalizer, BadFilesNameTheFileAndField) {
   }
   test::write_file(dir / "trunc.json", "{\"ego\": {\"mean\": [10, ");
   EXPECT_THROW(Normalization::load(dir / "trunc.json"), DataError);
-  test::write_file(dir / "short.json", "{\"ego\": {\"mean\": [10, 0], \"std\": [20, 20]},"
-                                       " \"neighbor\": {\"mean\": [10, 0, 0, 0], \"std\": [20, 20, 1, 1]}}");
+  test::write_file(dir / "short.json",
+                   "{\"ego\": {\"mean\": [10, 0], \"std\": [20, 20]},"
+                   " \"neighbor\": {\"mean\": [10, 0, 0, 0], \"std\": [20, 20, 1, 1]}}");
   EXPECT_THROW(Normalization::load(dir / "short.json"), DataError);
   EXPECT_THROW(Normalization::load(dir / "missing.json"), DataError);
 }
