@@ -64,6 +64,7 @@ int run_aggregate(AggregateCliOptions o, CLI::App* cmd) {
   if (given("--init-model")) cfg.init_model = o.cfg.init_model;
   if (given("--train-config")) cfg.train_config = o.cfg.train_config;
   if (given("--val-data")) cfg.val_data = o.cfg.val_data;
+  if (given("--output-normalization")) cfg.output_normalization = o.cfg.output_normalization;
   if (given("--learner")) cfg.learner = o.cfg.learner;
   if (given("--rounds")) cfg.rounds = o.cfg.rounds;
   if (given("--betas")) cfg.betas = split_list<double>(o.betas, "--betas");
@@ -99,6 +100,9 @@ void register_aggregate(CLI::App& app, Action& action) {
   cmd->add_option("--train-config", o->cfg.train_config,
                   "The training recipe: a config name or JSON (e.g. models/train_world.json)");
   cmd->add_option("--val-data", o->cfg.val_data, "An .npz directory for the validation loss");
+  cmd->add_option("--output-normalization", o->cfg.output_normalization,
+                  "official or per-step: overrides the recipe's (docs/training.md)")
+      ->check(CLI::IsMember({"official", "per-step"}));
   cmd->add_option("--learner", o->cfg.learner,
                   "diffusion (the current model drives) or log-replay (teacher labels on the "
                   "logged states)")

@@ -101,7 +101,7 @@ void add_sample(Acc& acc, const features::FeatureSample& s, const torch::Tensor&
       for (int k = 0; k < 3; ++k) acc.ego_ade[k][hi] += ade[k] / static_cast<double>(H + 1);
     }
     acc.ego_first.push_back(std::hypot(p[0][0][0] - tgt[0], p[0][0][1] - tgt[1]));
-    if (p[0][0][0] < 0.0F) ++acc.backwards;
+    if (p[0][0][0] < -0.05F) ++acc.backwards;  // more than 5 cm behind (not standing noise)
     if (on_route(s, p[0][F - 1][0], p[0][F - 1][1])) ++acc.on_route;
     if (on_route(s, tgt[(F - 1) * 3], tgt[(F - 1) * 3 + 1])) ++acc.target_on_route;
     // A turning sample (the expert's heading changes by more than 30 degrees in 8 s): does the
@@ -249,7 +249,8 @@ std::string to_markdown(const OpenLoopReport& r) {
   std::string s;
   s += "| group | samples | neighbours ADE 1 / 3 / 8 s: model | const. velocity | standing | "
        "ego ADE 1 / 3 / 8 s: model | const. velocity | standing | nb. 0.1-s point from now | "
-       "ego 0.1-s point error | ego first step backwards | 8-s point on route (expert) | turning "
+       "ego 0.1-s point error | ego 0.1-s point > 5 cm behind | 8-s point on route (expert) | "
+       "turning "
        "samples: route covers the turn |\n";
   s += "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   auto three = [](const std::array<double, 3>& v) {

@@ -15,6 +15,7 @@
 #include <set>
 #include <thread>
 
+#include "aggregate/detail/mix.hpp"
 #include "dplan/aggregate/teacher.hpp"
 #include "dplan/core/atomic_file.hpp"
 #include "dplan/core/error.hpp"
@@ -32,15 +33,8 @@ using nlohmann::json;
 
 namespace {
 
-std::uint64_t mix64(std::uint64_t x) {
-  x += 0x9E3779B97F4A7C15ULL;
-  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ULL;
-  x = (x ^ (x >> 27)) * 0x94D049BB133111EBULL;
-  return x ^ (x >> 31);
-}
-double uniform(std::uint64_t seed, std::uint64_t a, std::uint64_t b) {
-  return static_cast<double>(mix64(mix64(mix64(seed) ^ a) ^ b) >> 11) * 0x1.0p-53;
-}
+using detail::mix64;
+using detail::uniform;
 std::uint64_t hash_string(const std::string& s) {
   std::uint64_t h = 1469598103934665603ULL;  // FNV-1a
   for (unsigned char c : s) h = (h ^ c) * 1099511628211ULL;
@@ -127,13 +121,6 @@ std::vector<RolloutJob> plan_rollouts(const AggregateConfig& cfg, int r) {
   return jobs;
 }
 
-json onsets_json(const metrics::FailureOnsets& o) {
-  auto v = [](const std::optional<std::size_t>& x) { return x ? json(*x) : json(nullptr); };
-  return {{"at_fault_collision", v(o.at_fault_collision)},
-          {"off_drivable_area", v(o.off_drivable_area)},
-          {"off_route", v(o.off_route)}};
-}
-
 // One rollout: samples to data/<key>/<iteration>.npz, then rollouts/<key>.json (the marker of
 // a finished rollout; written last and atomically).
 void run_rollout(const AggregateConfig& cfg, const fs::path& dir, const RolloutJob& job,
@@ -178,7 +165,7 @@ void run_rollout(const AggregateConfig& cfg, const fs::path& dir, const RolloutJ
     }
     j["samples"] = samples;
     j["score"] = r.score.score;
-    j["onsets"] = onsets_json(r.score.onsets);
+    j["onsets"] = runner::to_json(r.score.onsets);
     j["teacher_steps"] = r.teacher_steps;
     j["learner_steps"] = r.learner_steps;
     j["skipped_states"] = r.skipped_states;
@@ -277,6 +264,9 @@ void AggregateConfig::validate() const {
       bad("val_split", "'" + b + "' is a held-out benchmark; models are chosen on the val split");
     if (train_split == b) bad("train_split", "'" + b + "' is a held-out benchmark");
   }
+  if (!output_normalization.empty() && output_normalization != "official" &&
+      output_normalization != "per-step")
+    bad("output_normalization", "'" + output_normalization + "' is not official or per-step");
   if (learner != "diffusion" && learner != "log-replay")
     bad("learner", "'" + learner + "' is not diffusion or log-replay");
   if (rounds < 1) bad("rounds", "must be >= 1");
@@ -303,6 +293,7 @@ std::string AggregateConfig::to_json() const {
             {"init_model", init_model},
             {"train_config", train_config},
             {"val_data", val_data},
+            {"output_normalization", output_normalization},
             {"learner", learner},
             {"rounds", rounds},
             {"betas", betas},
@@ -350,6 +341,7 @@ AggregateConfig AggregateConfig::from_json(const std::string& text, const std::s
   get("init_model", c.init_model);
   get("train_config", c.train_config);
   get("val_data", c.val_data);
+  get("output_normalization", c.output_normalization);
   get("learner", c.learner);
   get("rounds", c.rounds);
   get("betas", c.betas);
@@ -379,8 +371,13 @@ std::vector<scenario::StoreEntry> val_selection(const std::string& store_path,
   const auto store = scenario::ScenarioStore::open(store_path);
   scenario::StoreFilter f;
   f.split = split;
-  const std::vector<scenario::StoreEntry> all = store.list(f);
+  std::vector<scenario::StoreEntry> all = store.list(f);
   if (all.empty()) throw DataError(store_path, "val_split", "no scenario in split '" + split + "'");
+  // In the order of a hash of the id, not the store's (sorted by id: the first of each type
+  // would come from one network).
+  std::stable_sort(all.begin(), all.end(), [](const auto& a, const auto& b) {
+    return hash_string(a.id) < hash_string(b.id);
+  });
   std::map<std::string, std::size_t> taken;
   std::set<std::string> chosen;
   std::vector<scenario::StoreEntry> out;
@@ -532,6 +529,7 @@ int run_rounds(const AggregateConfig& cfg, const fs::path& run, bool resume,
       train::TrainConfig tc = base;
       tc.data = dir.string();
       tc.init_weights = current;
+      if (!cfg.output_normalization.empty()) tc.output_normalization = cfg.output_normalization;
       tc.val_data = cfg.val_data;
       if (cfg.val_data.empty()) tc.max_val_samples = 0;
       tc.warmup_epochs = 0;

@@ -5,27 +5,14 @@
 #include <cmath>
 #include <unordered_map>
 
+#include "aggregate/detail/mix.hpp"
 #include "dplan/core/error.hpp"
 #include "dplan/features/feature_builder.hpp"
 #include "dplan/features/sim_adapter.hpp"
 
 namespace dplan::aggregate {
 
-namespace {
-
-std::uint64_t mix64(std::uint64_t x) {
-  x += 0x9E3779B97F4A7C15ULL;
-  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ULL;
-  x = (x ^ (x >> 27)) * 0x94D049BB133111EBULL;
-  return x ^ (x >> 31);
-}
-
-// A uniform draw in [0, 1) from (seed, k), platform independent.
-double coin(std::uint64_t seed, std::uint64_t k) {
-  return static_cast<double>(mix64(mix64(seed) ^ k) >> 11) * 0x1.0p-53;
-}
-
-}  // namespace
+using detail::mix64;
 
 std::vector<geometry::Pose2> future_poses(const sim::Trajectory& plan, std::int64_t now_us,
                                           std::size_t n, double dt_s) {
@@ -91,7 +78,7 @@ void MixingPlanner::initialize_impl(const sim::PlannerInitialization& init) {
 sim::PlannerOutput MixingPlanner::compute_impl(const sim::PlannerInput& input) {
   if (calls_ % segment_steps_ == 0) {
     segment_teacher_ =
-        beta_ >= 1.0 || (beta_ > 0.0 && coin(seed_, calls_ / segment_steps_) < beta_);
+        beta_ >= 1.0 || (beta_ > 0.0 && detail::uniform(seed_, calls_ / segment_steps_) < beta_);
   }
   ++calls_;
   teacher_out_ = teacher_->compute_trajectory(input);

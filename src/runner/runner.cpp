@@ -40,13 +40,6 @@ json metrics_json(const metrics::ScenarioScore& s) {
   return m;
 }
 
-json onsets_json(const metrics::FailureOnsets& o) {
-  auto v = [](const std::optional<std::size_t>& x) { return x ? json(*x) : json(nullptr); };
-  return {{"at_fault_collision", v(o.at_fault_collision)},
-          {"off_drivable_area", v(o.off_drivable_area)},
-          {"off_route", v(o.off_route)}};
-}
-
 json scenario_json(const scenario::Scenario& sc, const sim::SimulationHistory& h,
                    const ScenarioResult& o, const std::string& planner) {
   json j;
@@ -59,7 +52,7 @@ json scenario_json(const scenario::Scenario& sc, const sim::SimulationHistory& h
   j["start_step"] = h.start_step;
   j["score"] = o.score.score;
   j["metrics"] = metrics_json(o.score);
-  j["failure_onsets"] = onsets_json(o.score.onsets);
+  j["failure_onsets"] = to_json(o.score.onsets);
   j["vehicle"] = {{"name", h.vehicle.name},
                   {"length_m", h.vehicle.length_m},
                   {"width_m", h.vehicle.width_m},
@@ -143,6 +136,13 @@ void score_fields(json& summary, const std::vector<metrics::ScenarioScore>& scor
 }
 
 }  // namespace
+
+json to_json(const metrics::FailureOnsets& o) {
+  auto v = [](const std::optional<std::size_t>& x) { return x ? json(*x) : json(nullptr); };
+  return {{"at_fault_collision", v(o.at_fault_collision)},
+          {"off_drivable_area", v(o.off_drivable_area)},
+          {"off_route", v(o.off_route)}};
+}
 
 std::pair<std::size_t, std::size_t> parse_shard(const std::string& text, const std::string& field) {
   const auto slash = text.find('/');

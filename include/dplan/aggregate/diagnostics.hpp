@@ -29,7 +29,7 @@ struct GroupReport {
   PredictorErrors model, constant_velocity, standing_still;
   double ego_first_point_error_m = 0.0;              ///< median |predicted 0.1-s point - target's|
   double neighbor_first_point_from_current_m = 0.0;  ///< median |0.1-s point - current position|
-  double ego_first_step_backwards = 0.0;  ///< share of plans whose 0.1-s point is behind the ego
+  double ego_first_step_backwards = 0.0;  ///< share of plans whose 0.1-s point is > 5 cm behind
   double ego_end_on_route = 0.0;          ///< share of plans whose 8-s point lies on a route lane
   double target_end_on_route = 0.0;       ///< the same for the targets (the expert)
   /// Samples whose expert turns by more than 30 degrees in 8 s, and the share of them whose

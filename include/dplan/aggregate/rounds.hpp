@@ -28,6 +28,8 @@ struct AggregateConfig {
   std::string init_model;            ///< the weights round 1 rolls out and trains on from
   std::string train_config = "cpu";  ///< a TrainConfig name or JSON file (the recipe)
   std::string val_data;              ///< .npz directory for the trainer's validation loss
+  /// Overrides the recipe's output normalisation ("official" or "per-step"; "" = the recipe's).
+  std::string output_normalization;
   /// Who drives the rollouts besides the teacher: "diffusion" (the current model) or
   /// "log-replay" (the logged states, teacher-labelled: round 0's label comparison).
   std::string learner = "diffusion";
@@ -44,7 +46,7 @@ struct AggregateConfig {
   int failure_weight = 3;
   double max_duration_s = 0.0;         ///< rollout length cap (0: the whole scenario)
   std::int64_t steps_per_round = 600;  ///< optimiser steps per round
-  std::size_t val_per_type = 2;        ///< val mini-benchmark: scenarios per scenario type
+  std::size_t val_per_type = 3;        ///< val mini-benchmark: scenarios per scenario type
   int jobs = 1;
   std::uint64_t seed = 0;
 
@@ -54,9 +56,10 @@ struct AggregateConfig {
   static AggregateConfig from_json(const std::string& text, const std::string& origin);
 };
 
-/// The val mini-benchmark: per scenario type (tag, sorted), the first `per_type` scenarios of
-/// `split` in the store's order (a scenario counted once). Throws dplan::ConfigError for a
-/// benchmark split ("bench14", "test"), dplan::DataError when the split is empty.
+/// The val mini-benchmark: per scenario type, the first `per_type` scenarios of `split` in the
+/// order of a hash of their ids (spread over the split's networks; a scenario counted once). Throws
+/// dplan::ConfigError for a benchmark split ("bench14", "test"), dplan::DataError when the split is
+/// empty.
 std::vector<scenario::StoreEntry> val_selection(const std::string& store, const std::string& split,
                                                 std::size_t per_type);
 

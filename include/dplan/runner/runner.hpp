@@ -100,6 +100,9 @@ RunResult run(const RunSpec& spec);
 nlohmann::json merge(const std::vector<std::filesystem::path>& shards,
                      const std::filesystem::path& out);
 
+/// A run's failure onsets as scenarios/<id>.json holds them (iterations, null: never).
+nlohmann::json to_json(const metrics::FailureOnsets& onsets);
+
 /// Prints the one-paragraph result of a run (CLS, failures, where the summary is).
 void print_result(const nlohmann::json& summary, const std::filesystem::path& out);
 
