@@ -296,6 +296,36 @@ TEST_F(DiffusionPlannerTest, GuidanceLowersItsEnergyAndNeedsTheMapForTheDrivable
   c.guide = {"nonsense"};
   EXPECT_THROW(DiffusionPlanner{c}, ConfigError);
 }
+
+// A model with per-step output normalisation plans (its first points at the agents' current
+// states) but refuses guidance, whose step sizes assume the official single position scale.
+TEST_F(DiffusionPlannerTest, APerStepModelPlansFromTheCurrentStatesAndRefusesGuidance) {
+  model::Checkpoint ck = model::load_checkpoint(checkpoint_);
+  ck.normalization.state.per_step = true;
+  const fs::path per_step = dir_.path() / "per-step.dpt";
+  model::save_checkpoint(ck, per_step);
+  DiffusionPlannerConfig c = config();
+  c.checkpoint = per_step.string();
+  const scenario::Scenario sc = test::long_scenario("dp-per-step", 120);
+  const features::FeatureConfig fc;
+  const auto sample = features::build_features(features::from_scenario(sc, 30, false, fc), fc);
+  DiffusionPlanner planner(c);
+  const DiffusionPlan p = planner.plan_sample(sample, 3'000'000, &sc.map);
+  ASSERT_EQ(p.status, sim::PlanStatus::kOk) << p.message;
+  // The same weights and noise give the same normalized sample; only its reading differs. As
+  // a displacement on the 0.1-s point's 1.25-m scale the first point lands nearer the ego than
+  // as an official (x - 10) / 20 position.
+  DiffusionPlanner official(config());
+  const DiffusionPlan o = official.plan_sample(sample, 3'000'000, &sc.map);
+  ASSERT_EQ(o.status, sim::PlanStatus::kOk) << o.message;
+  auto from_ego = [&](const DiffusionPlan& d) {
+    return std::hypot(d.ego.front().x - sample.ego_pose.x, d.ego.front().y - sample.ego_pose.y);
+  };
+  EXPECT_LT(from_ego(p), from_ego(o));
+  c.guide = {"collision"};
+  EXPECT_THROW(DiffusionPlanner{c}, ConfigError);
+  EXPECT_THROW(planner.set_guidance({"comfort"}), ConfigError);
+}
 #endif
 
 TEST(ShiftLaterally, BlendsTheOffsetInAlongTheLeftNormal) {
