@@ -5,7 +5,8 @@
 #   tools/guidance_evidence.sh [OUT_DIR] [STORE]    # defaults: guidance-evidence/, a tiny world
 #
 # Environment: DPLAN (the binary, default build/release/bin/dplan), JOBS (default 2),
-# CHECKPOINT (default: the shipped model), SPLIT (default bench14), MODES ("non-reactive reactive"),
+# CHECKPOINT (default: models/dplan-world-official.dpt, the official-parameterisation model that
+# guidance needs: docs/guidance.md), SPLIT (default bench14), MODES ("non-reactive reactive"),
 # REAL_STORE (a store of the real scenes: adds their non-reactive runs), BENCH_ITERATIONS,
 # REFINE_SAMPLES (diffusion-refine samples, default 4).
 set -euo pipefail
@@ -14,6 +15,7 @@ OUT=${1:-guidance-evidence}
 STORE=${2:-$OUT/world.db}
 DPLAN=${DPLAN:-build/release/bin/dplan}
 JOBS=${JOBS:-2}
+CHECKPOINT=${CHECKPOINT:-models/dplan-world-official.dpt}
 SPLIT=${SPLIT:-bench14}
 MODES=${MODES:-"non-reactive reactive"}
 export SUMO_HOME=${SUMO_HOME:-/usr/share/sumo}
@@ -132,7 +134,6 @@ echo "| guidance | median ms (CPU) | median ms (wall) | × unguided (CPU) |"
 echo "|---|---|---|---|"
 bench_args=(bench plan --json --iterations "${BENCH_ITERATIONS:-15}" --warmup 2 --scene typical)
 [ -n "${CHECKPOINT:-}" ] && bench_args+=(--checkpoint "$CHECKPOINT" --config small)
-[ -z "${CHECKPOINT:-}" ] && bench_args+=(--checkpoint models/dplan-world.dpt --config small)
 base=""
 for g in "" "collision" "collision,mode=x0" "speed" "speed,profile=0" "comfort" "drivable" \
   "collision drivable speed comfort"; do

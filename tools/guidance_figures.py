@@ -2,7 +2,7 @@
 """The figures of docs/guidance.md: planned speed along open-loop plans, unguided and guided.
 
     python3 tools/guidance_figures.py STORE [--dplan build/release/bin/dplan]
-        [--checkpoint models/dplan-world.dpt] [--out docs/img] [--scenes ID@STEP,...]
+        [--checkpoint models/dplan-world-official.dpt] [--out docs/img] [--scenes ID@STEP,...]
 
 Runs `dplan plan` on each scene (same seed for every variant, so the variants differ by the
 guidance alone) and draws:
@@ -83,7 +83,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("store")
     ap.add_argument("--dplan", default="build/release/bin/dplan")
-    ap.add_argument("--checkpoint", default="")
+    ap.add_argument("--checkpoint", default="models/dplan-world-official.dpt")
     ap.add_argument("--out", default="docs/img")
     ap.add_argument("--scenes", default=DEFAULT_SCENES, help="ID@STEP,...")
     args = ap.parse_args()
