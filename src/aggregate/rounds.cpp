@@ -50,15 +50,7 @@ double since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
-json read_json(const fs::path& p) {
-  std::ifstream in(p);
-  if (!in) throw DataError(p.string(), "", "cannot be read");
-  try {
-    return json::parse(in);
-  } catch (const std::exception& e) {
-    throw DataError(p.string(), "", std::string("malformed JSON: ") + e.what());
-  }
-}
+using runner::read_json;
 
 fs::path round_dir(const fs::path& run, int r) { return run / fmt::format("round_{}", r); }
 

@@ -300,8 +300,6 @@ RunResult run(const RunSpec& spec) {
   return result;
 }
 
-namespace {
-
 json read_json(const fs::path& path) {
   std::ifstream in(path);
   if (!in) throw DataError(path.string(), "", "cannot be read");
@@ -311,8 +309,6 @@ json read_json(const fs::path& path) {
     throw DataError(path.string(), "", std::string("malformed JSON: ") + e.what());
   }
 }
-
-}  // namespace
 
 json merge(const std::vector<fs::path>& shards, const fs::path& out) {
   if (shards.empty()) throw ConfigError("command line", "--merge", "needs run directories");

@@ -100,6 +100,10 @@ RunResult run(const RunSpec& spec);
 nlohmann::json merge(const std::vector<std::filesystem::path>& shards,
                      const std::filesystem::path& out);
 
+/// A JSON file of a run directory. Throws dplan::DataError naming the file when it cannot be
+/// read or parsed.
+nlohmann::json read_json(const std::filesystem::path& path);
+
 /// A run's failure onsets as scenarios/<id>.json holds them (iterations, null: never).
 nlohmann::json to_json(const metrics::FailureOnsets& onsets);
 
