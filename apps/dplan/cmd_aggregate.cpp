@@ -47,7 +47,7 @@ std::vector<T> split_list(const std::string& s, const char* field) {
   return out;
 }
 
-int run_aggregate(AggregateCliOptions o, CLI::App* cmd) {
+int run_aggregate(const AggregateCliOptions& o, CLI::App* cmd) {
   aggregate::AggregateConfig cfg;
   if (!o.config.empty()) {
     std::ifstream in(o.config);

@@ -259,7 +259,7 @@ std::string to_markdown(const OpenLoopReport& r) {
   std::vector<std::string> order;
   for (const auto& [k, g] : r.groups)
     if (k != "all") order.push_back(k);
-  order.push_back("all");
+  order.emplace_back("all");
   for (const auto& k : order) {
     const GroupReport& g = r.groups.at(k);
     s += fmt::format(

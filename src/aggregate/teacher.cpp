@@ -2,6 +2,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 #include <unordered_map>
 
@@ -11,8 +12,6 @@
 #include "dplan/features/sim_adapter.hpp"
 
 namespace dplan::aggregate {
-
-using detail::mix64;
 
 std::vector<geometry::Pose2> future_poses(const sim::Trajectory& plan, std::int64_t now_us,
                                           std::size_t n, double dt_s) {
@@ -135,10 +134,9 @@ RolloutResult rollout(const scenario::Scenario& sc, MixingPlanner& mix, const Ro
   const auto window = static_cast<std::size_t>(std::llround(spec.failure_window_s / sc.dt_s));
   const metrics::FailureOnsets& on = result.score.onsets;
   auto before_failure = [&](std::size_t i) {
-    for (const auto& o : {on.at_fault_collision, on.off_drivable_area, on.off_route}) {
-      if (o && i <= *o && i + window >= *o) return true;
-    }
-    return false;
+    const auto all = {on.at_fault_collision, on.off_drivable_area, on.off_route};
+    return std::any_of(all.begin(), all.end(),
+                       [&](const auto& o) { return o && i <= *o && i + window >= *o; });
   };
   for (Record& r : records) {
     fill_agent_futures(r.input, h, r.iteration, spec.features.future_len, spf);

@@ -1,10 +1,10 @@
 #include "dplan/runner/runner.hpp"
 
 #include <fmt/format.h>
-#include <time.h>
 
 #include <algorithm>
 #include <atomic>
+#include <ctime>
 #include <fstream>
 #include <iostream>
 #include <mutex>
@@ -247,6 +247,7 @@ RunResult run(const RunSpec& spec) {
   };
   std::vector<std::thread> threads;
   const int n_threads = std::min<int>(spec.jobs, static_cast<int>(spec.entries.size()));
+  threads.reserve(static_cast<std::size_t>(n_threads));
   for (int k = 0; k < n_threads; ++k) threads.emplace_back(worker);
   for (auto& t : threads) t.join();
   progress.finish();
@@ -352,8 +353,7 @@ json merge(const std::vector<fs::path>& shards, const fs::path& out) {
   };
   std::vector<Row> rows;
   std::set<std::string> seen;
-  for (std::size_t p = 0; p < parts.size(); ++p) {
-    const Shard& s = parts[p];
+  for (const Shard& s : parts) {
     const json& order = s.summary.contains("order") ? s.summary["order"] : json::array();
     std::map<std::string, std::size_t> local;
     for (std::size_t j = 0; j < order.size(); ++j) local[order[j].get<std::string>()] = j;

@@ -83,10 +83,9 @@ struct ScenarioResult {
   std::size_t failed_plans = 0;
 };
 
-struct RunResult {
+struct RunResult {  // NOLINT(bugprone-exception-escape): nlohmann::json may throw on copy
   std::vector<ScenarioResult> scenarios;  ///< in the order of spec.entries
-  nlohmann::json summary;                 ///< what summary.json holds
-  double cls() const { return summary.value("score", 0.0); }
+  nlohmann::json summary;                 ///< what summary.json holds ("score": the CLS)
 };
 
 /// Runs every entry; a scenario that throws is listed under "failed" with its reason. Throws
