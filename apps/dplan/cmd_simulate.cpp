@@ -62,7 +62,6 @@ int run_simulate(const SimulateOptions& opt) {
   spec.sim.mode = sim::parse_observation_mode(opt.mode);
   spec.planner = opt.planner;
   spec.planner_options = opt.planner_options;
-  (void)planners::make_planner(opt.planner, opt.planner_options);  // fail early on a bad name
   runner::Selection sel;
   sel.split = opt.split;
   sel.tag = opt.tag;

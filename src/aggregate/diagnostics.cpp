@@ -192,9 +192,7 @@ std::string scenario_of(const std::string& token) {
 OpenLoopReport open_loop_diagnostics(const OpenLoopOptions& o) {
   if (o.data.empty()) throw ConfigError("diagnose", "data", "is required");
   if (o.batch < 1) throw ConfigError("diagnose", "batch", "must be >= 1");
-  planners::DiffusionPlannerConfig pc;
-  pc.checkpoint = o.checkpoint;
-  const std::string path = planners::DiffusionPlanner(pc).config().checkpoint;
+  const std::string path = o.checkpoint.empty() ? planners::default_checkpoint() : o.checkpoint;
   const model::Checkpoint ck = model::load_checkpoint(path);
   model::DiffusionPlanner net = ck.make_model();
   const auto source = train::open_sample_source(o.data, {})();

@@ -12,18 +12,19 @@
 #include <map>
 #include <mutex>
 #include <nlohmann/json.hpp>
-#include <set>
 #include <thread>
 
 #include "aggregate/detail/mix.hpp"
 #include "dplan/aggregate/teacher.hpp"
 #include "dplan/core/atomic_file.hpp"
 #include "dplan/core/error.hpp"
+#include "dplan/core/hash.hpp"
 #include "dplan/core/progress.hpp"
 #include "dplan/io/npz.hpp"
 #include "dplan/planners/registry.hpp"
 #include "dplan/runner/runner.hpp"
 #include "dplan/train/config.hpp"
+#include "dplan/train/data.hpp"
 #include "dplan/train/trainer.hpp"
 
 namespace dplan::aggregate {
@@ -35,11 +36,6 @@ namespace {
 
 using detail::mix64;
 using detail::uniform;
-std::uint64_t hash_string(const std::string& s) {
-  std::uint64_t h = 1469598103934665603ULL;  // FNV-1a
-  for (unsigned char c : s) h = (h ^ c) * 1099511628211ULL;
-  return h;
-}
 
 double process_cpu_seconds() {
   timespec ts{};
@@ -52,22 +48,23 @@ double since(std::chrono::steady_clock::time_point t0) {
 
 using runner::read_json;
 
-fs::path round_dir(const fs::path& run, int r) { return run / fmt::format("round_{}", r); }
-
-// Files of an .npz directory, as the trainer reads it (index.json or every *.npz, sorted).
-std::vector<fs::path> logged_files(const std::string& dir) {
-  std::vector<fs::path> out;
-  const fs::path p = fs::absolute(dir);
-  if (fs::exists(p / "index.json")) {
-    for (const auto& f : read_json(p / "index.json")) out.push_back(p / f.get<std::string>());
-  } else {
-    for (const auto& e : fs::directory_iterator(p))
-      if (e.path().extension() == ".npz") out.push_back(e.path());
-    std::sort(out.begin(), out.end());
-  }
-  if (out.empty()) throw DataError(dir, "logged", "holds no .npz samples");
-  return out;
+// The held-out benchmarks judge models; they never choose or train one.
+void refuse_held_out(const char* field, const std::string& split) {
+  if (split == "bench14" || split == "test")
+    throw ConfigError(
+        "aggregate", field,
+        "'" + split + "' is a held-out benchmark; models are chosen on the val split");
 }
+
+// Copies `from` to `to` through a temporary file and a rename: `to` is whole or absent.
+void copy_atomic(const fs::path& from, const fs::path& to) {
+  fs::path tmp = to;
+  tmp += ".tmp";
+  fs::copy_file(from, tmp, fs::copy_options::overwrite_existing);
+  fs::rename(tmp, to);
+}
+
+fs::path round_dir(const fs::path& run, int r) { return run / fmt::format("round_{}", r); }
 
 struct RolloutJob {
   std::string key;  // file name of the rollout
@@ -98,7 +95,7 @@ std::vector<RolloutJob> plan_rollouts(const AggregateConfig& cfg, int r) {
       j.scenario_id = e.id;
       j.mode = sim::parse_observation_mode(m);
       j.key = safe_file_name(e.id) + "__" + to_string(j.mode);
-      const std::uint64_t h = hash_string(j.key) ^ static_cast<std::uint64_t>(r) * 0x51ED27ULL;
+      const std::uint64_t h = fnv1a(j.key) ^ static_cast<std::uint64_t>(r) * 0x51ED27ULL;
       if (uniform(cfg.seed, h, 1) < cfg.perturbed_share) {
         auto sym = [&](std::uint64_t k, double a) {
           return a * (2.0 * uniform(cfg.seed, h, k) - 1.0);
@@ -135,7 +132,7 @@ void run_rollout(const AggregateConfig& cfg, const fs::path& dir, const RolloutJ
       learner = planners::make_planner(cfg.learner, po);
     }
     MixingPlanner mix(std::move(learner), planners::make_planner("pdm-closed", {}), beta,
-                      mix64(cfg.seed ^ hash_string(job.key)));
+                      mix64(cfg.seed ^ fnv1a(job.key)));
     RolloutSpec spec;
     spec.sim.mode = job.mode;
     spec.sim.start_perturbation = job.perturbation;
@@ -175,7 +172,8 @@ void write_round_mix(const AggregateConfig& cfg, const fs::path& run, int r) {
   json mix = json::object();
   std::size_t logged = 0;
   if (!cfg.logged.empty()) {
-    for (const fs::path& f : logged_files(cfg.logged)) index.push_back(f.string());
+    for (const fs::path& f : train::npz_sample_files(fs::absolute(cfg.logged).string()))
+      index.push_back(f.string());
     logged = index.size();
   }
   mix["logged"] = logged;
@@ -251,11 +249,8 @@ void AggregateConfig::validate() const {
   };
   if (store.empty()) bad("store", "is required");
   if (init_model.empty()) bad("init_model", "is required");
-  for (const std::string& b : {std::string("bench14"), std::string("test")}) {
-    if (val_split == b)
-      bad("val_split", "'" + b + "' is a held-out benchmark; models are chosen on the val split");
-    if (train_split == b) bad("train_split", "'" + b + "' is a held-out benchmark");
-  }
+  refuse_held_out("val_split", val_split);
+  refuse_held_out("train_split", train_split);
   if (!output_normalization.empty() && output_normalization != "official" &&
       output_normalization != "per-step")
     bad("output_normalization", "'" + output_normalization + "' is not official or per-step");
@@ -356,10 +351,7 @@ AggregateConfig AggregateConfig::from_json(const std::string& text, const std::s
 
 std::vector<scenario::StoreEntry> val_selection(const std::string& store_path,
                                                 const std::string& split, std::size_t per_type) {
-  if (split == "bench14" || split == "test")
-    throw ConfigError(
-        "aggregate", "val_split",
-        "'" + split + "' is a held-out benchmark; models are chosen on the val split");
+  refuse_held_out("val_split", split);
   const auto store = scenario::ScenarioStore::open(store_path);
   scenario::StoreFilter f;
   f.split = split;
@@ -367,18 +359,15 @@ std::vector<scenario::StoreEntry> val_selection(const std::string& store_path,
   if (all.empty()) throw DataError(store_path, "val_split", "no scenario in split '" + split + "'");
   // In the order of a hash of the id, not the store's (sorted by id: the first of each type
   // would come from one network).
-  std::stable_sort(all.begin(), all.end(), [](const auto& a, const auto& b) {
-    return hash_string(a.id) < hash_string(b.id);
-  });
-  std::map<std::string, std::size_t> taken;
-  std::set<std::string> chosen;
+  std::stable_sort(all.begin(), all.end(),
+                   [](const auto& a, const auto& b) { return fnv1a(a.id) < fnv1a(b.id); });
+  std::map<std::string, std::size_t> taken;  // store ids are unique: each entry comes once
   std::vector<scenario::StoreEntry> out;
   for (const auto& e : all) {
     bool want = false;
     for (const auto& t : e.tags) want = want || taken[t] < per_type;
-    if (!want || chosen.count(e.id) > 0) continue;
+    if (!want) continue;
     for (const auto& t : e.tags) ++taken[t];
-    chosen.insert(e.id);
     out.push_back(e);
   }
   return out;
@@ -535,9 +524,7 @@ int run_rounds(const AggregateConfig& cfg, const fs::path& run, bool resume,
       th.quiet = hooks.quiet;
       const bool again = fs::exists(dir / "train" / "checkpoints" / "state.pt");
       const train::TrainResult tr = train::train(tc, dir / "train", again, th);
-      fs::copy_file(dir / "train" / "model.dpt", dir / "model.tmp.dpt",
-                    fs::copy_options::overwrite_existing);
-      fs::rename(dir / "model.tmp.dpt", dir / "model.dpt");
+      copy_atomic(dir / "train" / "model.dpt", dir / "model.dpt");
       round["train_wall_s"] = round.value("train_wall_s", 0.0) + since(t0);
       round["train_cpu_s"] = round.value("train_cpu_s", 0.0) + process_cpu_seconds() - c0;
       round["train_steps"] = tr.steps;
@@ -562,9 +549,7 @@ int run_rounds(const AggregateConfig& cfg, const fs::path& run, bool resume,
       best = {{"round", r}, {"model", current}, {"val", round["val"]}};
   }
   write_file_atomic(run / "best.json", best.dump(2));
-  fs::copy_file(best["model"].get<std::string>(), run / "best.tmp.dpt",
-                fs::copy_options::overwrite_existing);
-  fs::rename(run / "best.tmp.dpt", run / "best.dpt");
+  copy_atomic(best["model"].get<std::string>(), run / "best.dpt");
   say(fmt::format("best: round {} (val CLS {:.2f}): {}", best["round"].get<int>(),
                   best["val"]["mean"].get<double>(), (run / "best.dpt").string()));
   return best["round"].get<int>();

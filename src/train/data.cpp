@@ -99,6 +99,33 @@ torch::Tensor stack_masks(const std::vector<features::FeatureSample>& ss,
 
 }  // namespace
 
+std::vector<fs::path> npz_sample_files(const std::string& dir) {
+  const fs::path p(dir);
+  std::vector<fs::path> files;
+  if (fs::exists(p / "index.json")) {
+    std::ifstream in(p / "index.json");
+    nlohmann::json j;
+    try {
+      in >> j;
+    } catch (const std::exception& e) {
+      throw DataError((p / "index.json").string(), "", std::string("malformed JSON: ") + e.what());
+    }
+    if (!j.is_array())
+      throw DataError((p / "index.json").string(), "", "expected a JSON list of file names");
+    for (const auto& f : j) {
+      if (!f.is_string()) throw DataError((p / "index.json").string(), "", "expected file names");
+      files.push_back(p / f.get<std::string>());
+    }
+  } else {
+    for (const auto& e : fs::directory_iterator(p)) {
+      if (e.path().extension() == ".npz") files.push_back(e.path());
+    }
+    std::sort(files.begin(), files.end());
+  }
+  if (files.empty()) throw DataError(dir, "", "the directory holds no .npz samples");
+  return files;
+}
+
 std::function<std::unique_ptr<SampleSource>()> open_sample_source(const std::string& data,
                                                                   const SourceOptions& opt) {
   opt.features.validate();
@@ -106,29 +133,7 @@ std::function<std::unique_ptr<SampleSource>()> open_sample_source(const std::str
   std::error_code ec;
   if (!fs::exists(p, ec)) throw DataError(data, "", "no such store or directory");
   if (fs::is_directory(p, ec)) {
-    auto files = std::make_shared<std::vector<fs::path>>();
-    if (fs::exists(p / "index.json")) {
-      std::ifstream in(p / "index.json");
-      nlohmann::json j;
-      try {
-        in >> j;
-      } catch (const std::exception& e) {
-        throw DataError((p / "index.json").string(), "",
-                        std::string("malformed JSON: ") + e.what());
-      }
-      if (!j.is_array())
-        throw DataError((p / "index.json").string(), "", "expected a JSON list of file names");
-      for (const auto& f : j) {
-        if (!f.is_string()) throw DataError((p / "index.json").string(), "", "expected file names");
-        files->push_back(p / f.get<std::string>());
-      }
-    } else {
-      for (const auto& e : fs::directory_iterator(p)) {
-        if (e.path().extension() == ".npz") files->push_back(e.path());
-      }
-      std::sort(files->begin(), files->end());
-    }
-    if (files->empty()) throw DataError(data, "", "the directory holds no .npz samples");
+    auto files = std::make_shared<std::vector<fs::path>>(npz_sample_files(data));
     return [files] { return std::make_unique<NpzSource>(files); };
   }
   auto index = std::make_shared<StoreIndex>();

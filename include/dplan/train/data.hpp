@@ -9,6 +9,7 @@
 
 #include <condition_variable>
 #include <cstdint>
+#include <filesystem>
 #include <functional>
 #include <memory>
 #include <mutex>
@@ -46,6 +47,11 @@ struct SourceOptions {
   std::size_t max_scenarios = 0;  ///< 0 = all
   features::FeatureConfig features;
 };
+
+/// The samples of an .npz directory, in the order the trainer reads them: the files listed in
+/// DIR/index.json (relative to DIR; a file listed twice counts twice) or every *.npz, sorted.
+/// Throws dplan::DataError naming index.json for a malformed one, or DIR when it has no sample.
+std::vector<std::filesystem::path> npz_sample_files(const std::string& dir);
 
 /// Opens `data` as a scenario store (a file) or an .npz directory (index.json or every *.npz,
 /// sorted). Returns a factory that makes one independent source per worker (the store's

@@ -1,17 +1,14 @@
-// SplitMix64's finaliser and a uniform draw from it: platform-independent coins for the
+// Uniform draws from SplitMix64 (dplan/core/hash.hpp): platform-independent coins for the
 // aggregation rounds (which scenarios, who drives a segment, perturbations).
 #pragma once
 
 #include <cstdint>
 
+#include "dplan/core/hash.hpp"
+
 namespace dplan::aggregate::detail {
 
-inline std::uint64_t mix64(std::uint64_t x) {
-  x += 0x9E3779B97F4A7C15ULL;
-  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ULL;
-  x = (x ^ (x >> 27)) * 0x94D049BB133111EBULL;
-  return x ^ (x >> 31);
-}
+using dplan::mix64;
 
 /// Uniform in [0, 1) from (seed, a).
 inline double uniform(std::uint64_t seed, std::uint64_t a) {

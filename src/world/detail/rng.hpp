@@ -7,24 +7,14 @@
 #include <cstdint>
 #include <string_view>
 
+#include "dplan/core/hash.hpp"
+
 namespace dplan::world::detail {
 
-inline std::uint64_t splitmix64(std::uint64_t& x) {
-  std::uint64_t z = (x += 0x9E3779B97F4A7C15ULL);
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-  return z ^ (z >> 31);
-}
+using dplan::splitmix64;
 
 /// FNV-1a of a string, for deriving seeds from names.
-inline std::uint64_t hash_name(std::string_view s) {
-  std::uint64_t h = 1469598103934665603ULL;
-  for (unsigned char c : s) {
-    h ^= c;
-    h *= 1099511628211ULL;
-  }
-  return h;
-}
+inline std::uint64_t hash_name(std::string_view s) { return fnv1a(s); }
 
 /// Combines seeds (order matters).
 inline std::uint64_t mix_seed(std::uint64_t a, std::uint64_t b) {
