@@ -19,6 +19,43 @@ struct BenchTrainOptions {
   bool json = false;
 };
 
+nlohmann::json rows_json(const std::vector<train::ProfileRow>& rows) {
+  nlohmann::json a = nlohmann::json::array();
+  for (const auto& row : rows) a.push_back({{"name", row.name}, {"ms", row.ms}, {"calls", row.calls}});
+  return a;
+}
+
+nlohmann::json profile_json(const train::TrainProfile& p) {
+  return {{"profiled_step_ms", p.profiled_step_ms},
+          {"phases", rows_json(p.phases)},
+          {"scopes", rows_json(p.scopes)},
+          {"forward_ops", rows_json(p.forward_ops)},
+          {"scope_ops", rows_json(p.scope_ops)},
+          {"backward_nodes", rows_json(p.backward_nodes)}};
+}
+
+// Markdown tables, ready for docs/training.md.
+std::string profile_markdown(const train::TrainBenchResult& r) {
+  const train::TrainProfile& p = r.profile;
+  std::string s;
+  auto table = [&](const char* title, const std::vector<train::ProfileRow>& rows, double of) {
+    s += fmt::format("\n{}\n\n| | ms per step | share | calls per step |\n|---|---|---|---|\n", title);
+    for (const auto& row : rows)
+      s += fmt::format("| {} | {:.1f} | {:.0f}% | {:g} |\n", row.name, row.ms, 100.0 * row.ms / of,
+                       row.calls);
+  };
+  table("Phases (median of the timed steps)", p.phases, r.median_step_ms);
+  table("Modules (inclusive wall time)", p.scopes, r.median_step_ms);
+  table("Backward: autograd functions", p.backward_nodes, r.median_step_ms);
+  s += fmt::format(
+      "\nOperators, under libtorch's profiler: {:.1f} ms per step there ({:.1f} ms without), "
+      "shares of the profiled step.\n",
+      p.profiled_step_ms, r.median_step_ms);
+  table("Forward: outermost ATen operators", p.forward_ops, p.profiled_step_ms);
+  table("Forward: operators per module", p.scope_ops, p.profiled_step_ms);
+  return s;
+}
+
 int run_bench_train(const BenchTrainOptions& o) {
   train::TrainConfig cfg = train::TrainConfig::named(o.config);
   cfg.data = "(synthetic)";  // the benchmark makes its own batches
@@ -43,6 +80,7 @@ int run_bench_train(const BenchTrainOptions& o) {
                         {"floor_ms", r.floor_ms},
                         {"ceiling_samples_per_s", r.ceiling_samples_per_s},
                         {"fraction_of_ceiling", ratio}};
+    if (o.bench.profile) j["profile"] = profile_json(r.profile);
     std::cout << j.dump() << "\n";
     return kOk;
   }
@@ -55,6 +93,7 @@ int run_bench_train(const BenchTrainOptions& o) {
       r.config, r.model, r.parameters, r.batch_size, r.threads, r.steps, r.median_step_ms, r.p90_step_ms,
       r.samples_per_s, r.data_ms, r.forward_ms, r.backward_ms, r.optimizer_ms, r.step_flops * 1e-9, r.gemm_gflops,
       r.floor_ms, r.ceiling_samples_per_s, 100.0 * ratio);
+  if (o.bench.profile) std::cout << profile_markdown(r);
   return kOk;
 }
 
@@ -76,6 +115,10 @@ void register_bench_train(CLI::App& app, Action& action) {
   cmd->add_option("--steps", opt->bench.steps, "Timed steps")->check(CLI::PositiveNumber);
   cmd->add_option("--warmup", opt->bench.warmup, "Untimed steps first");
   cmd->add_flag("--json", opt->json, "Print one JSON object");
+  cmd->add_flag("--profile", opt->bench.profile,
+                "Also profile steps: phases, modules, operators and autograd functions");
+  cmd->add_option("--profile-steps", opt->bench.profile_steps, "Steps profiled after the timed ones")
+      ->check(CLI::PositiveNumber);
   cmd->callback([opt, &action] { action = [opt] { return run_bench_train(*opt); }; });
 }
 

@@ -1,5 +1,6 @@
 #include "dplan/diffusion/loss.hpp"
 
+#include <ATen/record_function.h>
 #include <torch/torch.h>
 
 namespace dplan::diffusion {
@@ -42,6 +43,7 @@ LossTerms diffusion_loss(const X0Model& model, const LossBatch& b, const VpSde& 
   out.prediction = model(x_t, b.t);
   TORCH_CHECK(out.prediction.sizes() == x_t.sizes(), "diffusion_loss: the model returned ",
               out.prediction.sizes(), " for x_t ", x_t.sizes());
+  RECORD_USER_SCOPE("dplan/loss");
   auto err = (out.prediction.slice(2, 1) - future_gt).pow(2).sum(-1);  // [B, P, T]
   out.ego_planning_loss = err.select(1, 0).mean();
   auto valid = b.neighbor_future_mask.to(torch::kBool).logical_not();  // [B, P-1, T]

@@ -1,5 +1,6 @@
 #include "dplan/model/decoder.hpp"
 
+#include <ATen/record_function.h>
 #include <torch/torch.h>
 
 #include <cmath>
@@ -35,6 +36,7 @@ RouteEncoderImpl::RouteEncoderImpl(const ModelConfig& c) {
 }
 
 torch::Tensor RouteEncoderImpl::forward(const torch::Tensor& route_lanes) {
+  RECORD_USER_SCOPE("dplan/decoder/route_encoder");
   TORCH_CHECK(route_lanes.dim() == 4, "route_lanes must be [B, R, V, 12], got ",
               route_lanes.sizes());
   const auto b = route_lanes.size(0), points = route_lanes.size(1) * route_lanes.size(2);
@@ -95,6 +97,7 @@ DiTBlockImpl::DiTBlockImpl(std::int64_t dim, std::int64_t heads, double dropout,
 
 torch::Tensor DiTBlockImpl::forward(const torch::Tensor& x, const KeyValue& cross_kv,
                                     const torch::Tensor& mod, const torch::Tensor& self_mask) {
+  RECORD_USER_SCOPE("dplan/decoder/dit_block");
   auto m = mod.chunk(6, 1);  // shift_msa, scale_msa, gate_msa, shift_mlp, scale_mlp, gate_mlp
   auto h = modulate(norm1->forward(x), m[0], m[1]);
   auto out = x + m[2].unsqueeze(1) * attn->forward_self(h, self_mask);
@@ -119,6 +122,7 @@ FinalLayerImpl::FinalLayerImpl(std::int64_t hidden, std::int64_t output) {
 }
 
 torch::Tensor FinalLayerImpl::forward(const torch::Tensor& x, const torch::Tensor& mod) {
+  RECORD_USER_SCOPE("dplan/decoder/final_layer");
   auto m = mod.chunk(2, 1);  // shift, scale
   auto h = modulate(norm_final->forward(x), m[0], m[1]);
   h = gelu(proj1->forward(proj0->forward(h)), Gelu::kTanh);
@@ -174,6 +178,7 @@ DecoderContext DiTImpl::prepare(const torch::Tensor& encoding, const torch::Tens
         ctx.route_encoding + ego_state_proj->forward(ego_current_state.slice(
                                  1, kEgoStateFirst, kEgoStateFirst + kEgoStateDims));
   }
+  RECORD_USER_SCOPE("dplan/decoder/cross_kv");
   for (const auto& block : *blocks) {
     ctx.cross_kv.push_back(block->as<DiTBlockImpl>()->cross_attn->project_kv(encoding));
   }
@@ -186,6 +191,7 @@ Conditioning DiTImpl::condition(const DecoderContext& ctx, const torch::Tensor& 
   TORCH_CHECK(t.dim() == 1, "DiT::condition: t must be [S], got ", t.sizes());
   TORCH_CHECK(ctx.batch == 1 || t.size(0) == 1 || t.size(0) == ctx.batch,
               "DiT::condition: ", t.size(0), " timesteps for a context of batch ", ctx.batch);
+  RECORD_USER_SCOPE("dplan/decoder/conditioning");
   auto y = torch::silu(ctx.route_encoding + t_embedder->forward(t));  // [S or Bc, D]
   Conditioning c;
   for (const auto& block : *blocks) {

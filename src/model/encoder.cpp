@@ -1,5 +1,6 @@
 #include "dplan/model/encoder.hpp"
 
+#include <ATen/record_function.h>
 #include <torch/torch.h>
 
 namespace dplan::model {
@@ -53,6 +54,7 @@ AgentFusionEncoderImpl::AgentFusionEncoderImpl(const ModelConfig& c) {
 }
 
 TokenGroup AgentFusionEncoderImpl::forward(const torch::Tensor& x) {
+  RECORD_USER_SCOPE("dplan/encoder/neighbors");
   TORCH_CHECK(x.dim() == 4 && x.size(3) == 11, "neighbor_agents_past must be [B, P, V, 11], got ",
               x.sizes());
   const auto b = x.size(0), p = x.size(1), v = x.size(2);
@@ -88,6 +90,7 @@ StaticFusionEncoderImpl::StaticFusionEncoderImpl(const ModelConfig& c) : hidden_
 }
 
 TokenGroup StaticFusionEncoderImpl::forward(const torch::Tensor& x) {
+  RECORD_USER_SCOPE("dplan/encoder/statics");
   TORCH_CHECK(x.dim() == 3, "static_objects must be [B, P, S], got ", x.sizes());
   const auto b = x.size(0), p = x.size(1), s = x.size(2);
   auto pos = torch::cat({x.slice(-1, 0, 4), type_code(x, b, p, 1)}, -1);
@@ -120,6 +123,7 @@ LaneFusionEncoderImpl::LaneFusionEncoderImpl(const ModelConfig& c) : lane_len(c.
 TokenGroup LaneFusionEncoderImpl::forward(const torch::Tensor& lanes,
                                           const torch::Tensor& speed_limit,
                                           const torch::Tensor& has_speed_limit) {
+  RECORD_USER_SCOPE("dplan/encoder/lanes");
   TORCH_CHECK(lanes.dim() == 4 && lanes.size(3) == 12, "lanes must be [B, P, V, 12], got ",
               lanes.sizes());
   const auto b = lanes.size(0), p = lanes.size(1), v = lanes.size(2);
@@ -163,6 +167,7 @@ SelfAttentionBlockImpl::SelfAttentionBlockImpl(std::int64_t dim, std::int64_t he
 
 torch::Tensor SelfAttentionBlockImpl::forward(const torch::Tensor& x,
                                               const torch::Tensor& key_padding_mask) {
+  RECORD_USER_SCOPE("dplan/encoder/fusion_block");
   // Keys and values are the un-normalized x (official quirk).
   auto h = x + drop_path(attn->forward(norm1->forward(x), x, key_padding_mask), drop_path_rate,
                          is_training());

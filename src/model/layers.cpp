@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 
+#include "model/detail/fused_ops.hpp"
 #include "model/detail/linear_kernel.hpp"
 
 namespace dplan::model {
@@ -17,6 +18,13 @@ torch::Tensor gelu(const torch::Tensor& x, Gelu kind) {
 
 torch::Tensor Stochastic::dropout(const torch::Tensor& x, double p, bool training) const {
   if (!training || p <= 0.0) return x;
+  if (x.is_cpu() && x.scalar_type() == torch::kFloat) {
+    // A counter-based mask from one draw of the generator: one pass instead of a Mersenne
+    // Twister draw per element and two more passes (model/detail/fused_ops.hpp).
+    const std::uint64_t seed = detail::draw_seed(generator_);
+    return detail::fused_supported(x) ? detail::fused_dropout(x, p, seed)
+                                      : detail::reference_dropout(x, p, seed);
+  }
   auto keep = torch::empty_like(x).bernoulli_(1.0 - p, generator_);
   return x * keep / (1.0 - p);
 }
@@ -175,7 +183,18 @@ torch::Tensor MultiheadAttentionImpl::attend_heads(const torch::Tensor& q, const
   // nn.MultiheadAttention scales q by 1/sqrt(head_dim) before the product.
   const double scale = std::sqrt(static_cast<double>(hd));
   torch::Tensor scores, out;
-  if (!shared) {
+  // With autograd (training, guidance) on AVX-512: one batched kernel call per product instead
+  // of one ATen mm per (sample, head) (model/detail/fused_ops.hpp).
+  const bool small = !shared && at::GradMode::is_enabled() && detail::small_bmm_supported(q);
+  if (small) {
+    const auto bh = batch * heads;
+    scores = detail::small_bmm(q.reshape({bh, len, hd}), k.reshape({bh, nk, hd}), true, 1.0 / scale)
+                 .view({batch, heads, len, nk});
+    if (key_padding_mask.defined()) {
+      scores = scores.masked_fill(key_padding_mask.reshape({batch, 1, 1, nk}),
+                                  -std::numeric_limits<float>::infinity());
+    }
+  } else if (!shared) {
     scores = torch::matmul(q / scale, k.transpose(-2, -1));  // [B, h, L, N]
     if (key_padding_mask.defined()) {
       scores = scores.masked_fill(key_padding_mask.reshape({batch, 1, 1, nk}),
@@ -191,7 +210,13 @@ torch::Tensor MultiheadAttentionImpl::attend_heads(const torch::Tensor& q, const
     }
   }
   auto attn = dropout(torch::softmax(scores, -1), attn_dropout, is_training());
-  if (!shared) {
+  if (small) {
+    out = detail::small_bmm(attn.reshape({batch * heads, len, nk}), v.reshape({batch * heads, nk, hd}),
+                            false, 1.0)
+              .view({batch, heads, len, hd})
+              .permute({0, 2, 1, 3})
+              .reshape({batch * len, dim});
+  } else if (!shared) {
     out = torch::matmul(attn, v).permute({0, 2, 1, 3}).reshape({batch * len, dim});
   } else {
     out = torch::matmul(attn, v[0])

@@ -1,11 +1,16 @@
 #include "dplan/train/bench.hpp"
 
+#include <ATen/record_function.h>
+#include <torch/csrc/autograd/profiler_legacy.h>
 #include <torch/torch.h>
 
 #include <algorithm>
 #include <chrono>
+#include <functional>
+#include <map>
 #include <numeric>
 
+#include "detail/caching_allocator.hpp"
 #include "detail/step.hpp"
 #include "dplan/core/error.hpp"
 #include "dplan/model/flops.hpp"
@@ -65,6 +70,124 @@ TensorMap synthetic_batch(const model::ModelConfig& cfg, std::int64_t b, at::Gen
   return m;
 }
 
+// Runs `body` under libtorch's (legacy, CPU) profiler and returns its events.
+torch::autograd::profiler::thread_event_lists record_events(const std::function<void()>& body) {
+  namespace prof = torch::autograd::profiler;
+  prof::enableProfilerLegacy(torch::profiler::impl::ProfilerConfig(prof::ProfilerState::CPU));
+  try {
+    body();
+  } catch (...) {
+    (void)prof::disableProfilerLegacy();
+    throw;
+  }
+  return prof::disableProfilerLegacy();
+}
+
+bool starts_with(const std::string& s, const char* prefix) { return s.rfind(prefix, 0) == 0; }
+
+struct Acc {
+  double us = 0;
+  int calls = 0;
+};
+
+// Wall time of our scopes and of the autograd functions, through a RecordFunction callback on
+// those two scope kinds only: ATen operators are not intercepted, so the timings hold
+// without the profiler's overhead.
+struct TimedContext : at::ObserverContext {
+  Clock::time_point t0;
+};
+thread_local std::map<std::string, Acc>* timed_scopes = nullptr;
+
+std::unique_ptr<at::ObserverContext> timed_start(const at::RecordFunction& /*fn*/) {
+  auto c = std::make_unique<TimedContext>();
+  c->t0 = Clock::now();
+  return c;
+}
+
+void timed_end(const at::RecordFunction& fn, at::ObserverContext* ctx) {
+  if (timed_scopes == nullptr || ctx == nullptr) return;
+  auto& a = (*timed_scopes)[fn.name()];
+  a.us += ms_since(static_cast<TimedContext*>(ctx)->t0) * 1e3;
+  ++a.calls;
+}
+
+std::map<std::string, Acc> time_scopes(const std::function<void()>& body) {
+  std::map<std::string, Acc> out;
+  timed_scopes = &out;
+  const auto handle = at::addThreadLocalCallback(
+      at::RecordFunctionCallback(&timed_start, &timed_end)
+          .scopes({at::RecordScope::USER_SCOPE, at::RecordScope::BACKWARD_FUNCTION}));
+  try {
+    body();
+  } catch (...) {
+    at::removeCallback(handle);
+    timed_scopes = nullptr;
+    throw;
+  }
+  at::removeCallback(handle);
+  timed_scopes = nullptr;
+  return out;
+}
+
+std::vector<ProfileRow> table(const std::map<std::string, Acc>& m, int steps, std::size_t limit) {
+  std::vector<ProfileRow> rows;
+  for (const auto& [name, a] : m)
+    rows.push_back({name, a.us * 1e-3 / steps, static_cast<double>(a.calls) / steps});
+  std::sort(rows.begin(), rows.end(),
+            [](const ProfileRow& x, const ProfileRow& y) { return x.ms > y.ms; });
+  if (rows.size() > limit) rows.resize(limit);
+  return rows;
+}
+
+// Push/pop pairs of the profiler's events into the operator tables: the outermost ATen
+// operators of the forward pass, overall and per innermost scope of ours ("dplan/...").
+void summarise_ops(const torch::autograd::profiler::thread_event_lists& lists, int steps,
+                   TrainProfile& out) {
+  using torch::autograd::profiler::EventKind;
+  using torch::autograd::profiler::LegacyEvent;
+  std::map<std::string, Acc> ops, scope_ops;
+  for (const auto& list : lists) {
+    struct Open {
+      const LegacyEvent* e;
+      std::string name;
+      bool scope;
+    };
+    std::vector<Open> stack;
+    for (const LegacyEvent& e : list) {
+      if (e.kind() == EventKind::PushRange) {
+        std::string name = e.name();
+        const bool scope = starts_with(name, "dplan/");
+        stack.push_back({&e, std::move(name), scope});
+      } else if (e.kind() == EventKind::PopRange) {
+        auto it = std::find_if(stack.rbegin(), stack.rend(),
+                               [&](const Open& o) { return o.e->handle() == e.handle(); });
+        if (it == stack.rend()) continue;
+        const Open o = *it;
+        stack.erase(std::next(it).base(), stack.end());
+        if (o.scope) continue;
+        const bool outermost = std::none_of(stack.begin(), stack.end(),
+                                            [](const Open& s) { return !s.scope; });
+        const bool in_backward = std::any_of(stack.begin(), stack.end(), [](const Open& s) {
+          return s.name == "dplan/backward";
+        });
+        if (!outermost || in_backward) continue;
+        const double us = o.e->cpuElapsedUs(e);
+        ops[o.name].us += us;
+        ++ops[o.name].calls;
+        const auto scope = std::find_if(stack.rbegin(), stack.rend(),
+                                        [](const Open& s) { return s.scope; });
+        if (scope != stack.rend()) {
+          auto& a = scope_ops[scope->name + " " + o.name];
+          a.us += us;
+          ++a.calls;
+        }
+      }
+    }
+  }
+  out.forward_ops = table(ops, steps, 20);
+  out.scope_ops = table(scope_ops, steps, 30);
+}
+
 }  // namespace
 
 void TrainBenchOptions::validate() const {
@@ -72,6 +195,7 @@ void TrainBenchOptions::validate() const {
   if (batch_size < 0) throw ConfigError("bench train", "batch_size", "must be >= 0");
   if (steps < 1) throw ConfigError("bench train", "steps", "must be >= 1");
   if (warmup < 0) throw ConfigError("bench train", "warmup", "must be >= 0");
+  if (profile_steps < 1) throw ConfigError("bench train", "profile_steps", "must be >= 1");
 }
 
 double measure_gemm_gflops(int reps) {
@@ -94,6 +218,7 @@ TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions&
   config.validate();
   options.validate();
   torch::set_num_threads(options.threads);
+  detail::install_caching_cpu_allocator();
   const model::ModelConfig mcfg = detail::model_config(config);
   const std::int64_t b = options.batch_size > 0 ? options.batch_size : config.batch_size;
   const model::Normalization norm = model::Normalization::official();
@@ -117,37 +242,54 @@ TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions&
   std::vector<std::size_t> ids(static_cast<std::size_t>(b));
   std::iota(ids.begin(), ids.end(), 0);
 
-  std::vector<double> step_ms, fwd_ms, bwd_ms, opt_ms, data_ms;
-  for (int it = 0; it < options.warmup + options.steps; ++it) {
+  struct StepTimes {
+    double step = 0, data = 0, forward = 0, backward = 0, clip = 0, adamw = 0, ema = 0;
+  };
+  auto one_step = [&](int it) {
+    StepTimes st;
     const auto t0 = Clock::now();
     TensorMap raw;
     for (const auto& [k, v] : batch) raw[k] = v.clone();
     const auto draws =
         detail::draw(ids, options.seed, it, mcfg.predicted_agents(), mcfg.future_len);
     augment_and_recenter(raw, config.augmentation, draws.coin, draws.uniform);
-    const double t_data = ms_since(t0);
-    const auto t1 = Clock::now();
+    st.data = ms_since(t0);
+    auto t = Clock::now();
     const auto terms =
         detail::batch_loss(net, norm, std::move(raw), device, draws, config.alpha_planning);
-    const double t_fwd = ms_since(t1);
-    const auto t2 = Clock::now();
-    opt.zero_grad();
-    terms.loss.backward();
-    const double t_bwd = ms_since(t2);
-    const auto t3 = Clock::now();
+    st.forward = ms_since(t);
+    t = Clock::now();
+    {
+      RECORD_USER_SCOPE("dplan/backward");
+      opt.zero_grad();
+      terms.loss.backward();
+    }
+    st.backward = ms_since(t);
+    t = Clock::now();
     if (config.grad_clip > 0.0)
       torch::nn::utils::clip_grad_norm_(net->parameters(), config.grad_clip);
+    st.clip = ms_since(t);
+    t = Clock::now();
     opt.step();
+    st.adamw = ms_since(t);
+    t = Clock::now();
     if (config.ema) ema.update(*net);
-    const double t_opt = ms_since(t3);
-    if (it < options.warmup) continue;
-    step_ms.push_back(ms_since(t0));
-    data_ms.push_back(t_data);
-    fwd_ms.push_back(t_fwd);
-    bwd_ms.push_back(t_bwd);
-    opt_ms.push_back(t_opt);
-  }
+    st.ema = ms_since(t);
+    st.step = ms_since(t0);
+    return st;
+  };
 
+  std::vector<StepTimes> times;
+  for (int it = 0; it < options.warmup + options.steps; ++it) {
+    const StepTimes st = one_step(it);
+    if (it >= options.warmup) times.push_back(st);
+  }
+  auto median_of = [&](double StepTimes::*field) {
+    std::vector<double> v;
+    v.reserve(times.size());
+    for (const auto& st : times) v.push_back(st.*field);
+    return quantile(v, 0.5);
+  };
   TrainBenchResult r;
   r.config = config.name;
   r.model = mcfg.name;
@@ -155,13 +297,21 @@ TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions&
   r.batch_size = static_cast<int>(b);
   r.threads = options.threads;
   r.steps = options.steps;
-  r.median_step_ms = quantile(step_ms, 0.5);
-  r.p90_step_ms = quantile(step_ms, 0.9);
+  {
+    std::vector<double> v;
+    for (const auto& st : times) v.push_back(st.step);
+    r.median_step_ms = quantile(v, 0.5);
+    r.p90_step_ms = quantile(v, 0.9);
+  }
   r.samples_per_s = static_cast<double>(b) / (r.median_step_ms * 1e-3);
-  r.forward_ms = quantile(fwd_ms, 0.5);
-  r.backward_ms = quantile(bwd_ms, 0.5);
-  r.optimizer_ms = quantile(opt_ms, 0.5);
-  r.data_ms = quantile(data_ms, 0.5);
+  r.forward_ms = median_of(&StepTimes::forward);
+  r.backward_ms = median_of(&StepTimes::backward);
+  {
+    std::vector<double> v;
+    for (const auto& st : times) v.push_back(st.clip + st.adamw + st.ema);
+    r.optimizer_ms = quantile(v, 0.5);
+  }
+  r.data_ms = median_of(&StepTimes::data);
   // Training computes every slot, padded or not (no skipping): one encoder pass and one DiT
   // evaluation per sample; the backward pass costs about twice the forward.
   model::SceneCounts all;
@@ -174,6 +324,36 @@ TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions&
   r.gemm_gflops = measure_gemm_gflops();
   r.floor_ms = r.step_flops / (r.gemm_gflops * 1e9) * 1e3;
   r.ceiling_samples_per_s = static_cast<double>(b) / (r.floor_ms * 1e-3);
+  if (options.profile) {
+    TrainProfile& pr = r.profile;
+    pr.phases = {{"data", median_of(&StepTimes::data), 1},
+                 {"forward (model + loss)", median_of(&StepTimes::forward), 1},
+                 {"backward", median_of(&StepTimes::backward), 1},
+                 {"clip", median_of(&StepTimes::clip), 1},
+                 {"AdamW", median_of(&StepTimes::adamw), 1},
+                 {"EMA", median_of(&StepTimes::ema), 1}};
+    const int first = options.warmup + options.steps;
+    const std::string node_prefix = "autograd::engine::evaluate_function: ";
+    std::map<std::string, Acc> scopes, nodes;
+    for (const auto& [name, a] : time_scopes([&] {
+           for (int i = 0; i < options.profile_steps; ++i) (void)one_step(first + i);
+         })) {
+      if (starts_with(name, "dplan/")) {
+        scopes[name] = a;
+      } else {
+        nodes[starts_with(name, node_prefix.c_str()) ? name.substr(node_prefix.size()) : name] = a;
+      }
+    }
+    pr.scopes = table(scopes, options.profile_steps, 64);
+    pr.backward_nodes = table(nodes, options.profile_steps, 20);
+    double total_ms = 0.0;
+    const auto events = record_events([&] {
+      for (int i = 0; i < options.profile_steps; ++i)
+        total_ms += one_step(first + options.profile_steps + i).step;
+    });
+    summarise_ops(events, options.profile_steps, pr);
+    pr.profiled_step_ms = total_ms / options.profile_steps;
+  }
   return r;
 }
 

@@ -18,6 +18,7 @@
 #include "dplan/model/diffusion_planner.hpp"
 #include "dplan/model/normalizer.hpp"
 #include "dplan/train/data.hpp"
+#include "detail/caching_allocator.hpp"
 #include "dplan/train/distributed.hpp"
 #include "dplan/train/schedule.hpp"
 
@@ -134,6 +135,7 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
   DistributedContext dist = DistributedContext::from_environment(timeout);
   const torch::Device device(cfg.device);
   torch::set_num_threads(cfg.threads);
+  detail::install_caching_cpu_allocator();
   const fs::path state_path = run / "checkpoints" / "state.pt";
   const fs::path config_path = run / "config.json";
   const fs::path metrics_path = run / "metrics.jsonl";

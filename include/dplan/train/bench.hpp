@@ -20,7 +20,31 @@ struct TrainBenchOptions {
   int steps = 8;            ///< timed steps
   int warmup = 2;           ///< untimed steps first
   std::uint64_t seed = 0;
+  bool profile = false;     ///< also profile `profile_steps` steps (TrainBenchResult::profile)
+  int profile_steps = 2;
   void validate() const;
+};
+
+/// One row of a profile: milliseconds and calls per training step.
+struct ProfileRow {
+  std::string name;
+  double ms = 0.0;
+  double calls = 0.0;
+};
+
+/// Where a training step's time goes (`dplan bench train --profile`), per step:
+/// - phases: data, forward (model and loss), backward, clip, AdamW, EMA (median wall times of
+///   the timed steps);
+/// - scopes: the model's modules, the loss and the backward pass (inclusive wall time; a
+///   block's row sums its calls), and backward_nodes: the autograd functions, both timed
+///   through a callback on those scopes alone, so they carry almost no overhead;
+/// - forward_ops: ATen operators called outside any other operator in the forward pass, and
+///   scope_ops: the same per innermost module scope ("dplan/decoder/dit_block aten::matmul"),
+///   from further steps under libtorch's profiler, whose overhead inflates short operators
+///   (profiled_step_ms against the median step says by how much).
+struct TrainProfile {
+  std::vector<ProfileRow> phases, scopes, forward_ops, scope_ops, backward_nodes;
+  double profiled_step_ms = 0.0;
 };
 
 struct TrainBenchResult {
@@ -41,6 +65,7 @@ struct TrainBenchResult {
   double gemm_gflops = 0.0;    ///< measured now, `threads` threads, 512^3 float32
   double floor_ms = 0.0;       ///< step_flops / gemm rate
   double ceiling_samples_per_s = 0.0;
+  TrainProfile profile;        ///< filled when TrainBenchOptions::profile
 };
 
 TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions& options);

@@ -3,7 +3,7 @@
 if(TARGET dplan_model)
   dplan_add_test(model_test
     SOURCES unit/model/model_test.cpp unit/model/normalizer_test.cpp unit/model/checkpoint_test.cpp
-            unit/model/inference_test.cpp
+            unit/model/inference_test.cpp unit/model/fused_test.cpp
     LIBS dplan_model LABELS unit)
   target_precompile_headers(model_test PRIVATE <torch/torch.h> <gtest/gtest.h>)
   target_compile_definitions(model_test PRIVATE DPLAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
