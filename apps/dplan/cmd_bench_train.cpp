@@ -8,6 +8,7 @@
 #include "commands.hpp"
 #include "dplan/train/bench.hpp"
 #include "dplan/train/config.hpp"
+#include "dplan/train/launch.hpp"
 
 namespace dplan::cli {
 
@@ -17,6 +18,7 @@ struct BenchTrainOptions {
   std::string config = "cpu";
   train::TrainBenchOptions bench;
   bool json = false;
+  int nproc = 1;
 };
 
 nlohmann::json rows_json(const std::vector<train::ProfileRow>& rows) {
@@ -57,6 +59,13 @@ std::string profile_markdown(const train::TrainBenchResult& r) {
 }
 
 int run_bench_train(const BenchTrainOptions& o) {
+  if (o.nproc > 1) {
+    train::LaunchSpec spec;
+    spec.nproc = o.nproc;
+    const auto& all = command_line();
+    spec.args = train::without_option({all.begin() + 1, all.end()}, "--nproc");
+    return train::launch_local_ranks(spec);
+  }
   train::TrainConfig cfg = train::TrainConfig::named(o.config);
   cfg.data = "(synthetic)";  // the benchmark makes its own batches
   const train::TrainBenchResult r = train::bench_train(cfg, o.bench);
@@ -67,6 +76,8 @@ int run_bench_train(const BenchTrainOptions& o) {
                         {"parameters", r.parameters},
                         {"batch_size", r.batch_size},
                         {"threads", r.threads},
+                        {"ranks", r.ranks},
+                        {"allreduce_ms", r.allreduce_ms},
                         {"steps", r.steps},
                         {"median_step_ms", r.median_step_ms},
                         {"p90_step_ms", r.p90_step_ms},
@@ -85,12 +96,12 @@ int run_bench_train(const BenchTrainOptions& o) {
     return kOk;
   }
   std::cout << fmt::format(
-      "train step, config {} (model {}, {} parameters), batch {}, {} thread(s), median of {} steps:\n"
+      "train step, config {} (model {}, {} parameters), batch {}, {} rank(s) x {} thread(s), median of {} steps:\n"
       "  {:.1f} ms per step (p90 {:.1f}): {:.1f} samples/s\n"
       "  data {:.1f} ms, forward {:.1f} ms, backward {:.1f} ms, clip+AdamW+EMA {:.1f} ms\n"
       "  {:.2f} GFLOP per step; GEMM {:.1f} GFLOP/s now: floor {:.1f} ms, ceiling {:.1f} samples/s; "
       "{:.0f}% of the ceiling\n",
-      r.config, r.model, r.parameters, r.batch_size, r.threads, r.steps, r.median_step_ms, r.p90_step_ms,
+      r.config, r.model, r.parameters, r.batch_size, r.ranks, r.threads, r.steps, r.median_step_ms, r.p90_step_ms,
       r.samples_per_s, r.data_ms, r.forward_ms, r.backward_ms, r.optimizer_ms, r.step_flops * 1e-9, r.gemm_gflops,
       r.floor_ms, r.ceiling_samples_per_s, 100.0 * ratio);
   if (o.bench.profile) std::cout << profile_markdown(r);
@@ -115,6 +126,10 @@ void register_bench_train(CLI::App& app, Action& action) {
   cmd->add_option("--steps", opt->bench.steps, "Timed steps")->check(CLI::PositiveNumber);
   cmd->add_option("--warmup", opt->bench.warmup, "Untimed steps first");
   cmd->add_flag("--json", opt->json, "Print one JSON object");
+  cmd->add_option("--nproc", opt->nproc,
+                  "Data-parallel ranks on this machine (Gloo over the loopback); the batch is "
+                  "global")
+      ->check(CLI::PositiveNumber);
   cmd->add_flag("--profile", opt->bench.profile,
                 "Also profile steps: phases, modules, operators and autograd functions");
   cmd->add_option("--profile-steps", opt->bench.profile_steps, "Steps profiled after the timed ones")

@@ -5,6 +5,7 @@
 #include <iostream>
 
 #include "commands.hpp"
+#include "dplan/train/launch.hpp"
 #include "dplan/train/trainer.hpp"
 
 namespace dplan::cli {
@@ -39,9 +40,19 @@ struct TrainCliOptions {
   int predicted_neighbors = -1;
   bool ego_state_input = false;
   bool quiet = false;
+  int nproc = 1;
 };
 
 int run_train(const TrainCliOptions& o) {
+  if (o.nproc > 1) {
+    // torchrun's job: N ranks of this same command, one thread each unless --threads says.
+    train::LaunchSpec spec;
+    spec.nproc = o.nproc;
+    const auto& all = command_line();
+    spec.args = train::without_option({all.begin() + 1, all.end()}, "--nproc");
+    if (o.threads <= 0) spec.args.insert(spec.args.end(), {"--threads", "1"});
+    return train::launch_local_ranks(spec);
+  }
   train::TrainConfig cfg = o.config.size() > 5 && o.config.substr(o.config.size() - 5) == ".json"
                                ? train::TrainConfig::load(o.config)
                                : train::TrainConfig::named(o.config);
@@ -126,6 +137,10 @@ void register_train(CLI::App& app, Action& action) {
       "--ego-state-input", o->ego_state_input,
       "Ablation: the ego's velocity, acceleration, steering and yaw rate as a model input");
   cmd->add_flag("-q,--quiet", o->quiet, "No progress line");
+  cmd->add_option("--nproc", o->nproc,
+                  "Data-parallel ranks on this machine (c10d Gloo over the loopback, one thread "
+                  "each unless --threads); --batch-size stays the global batch")
+      ->check(CLI::PositiveNumber);
   cmd->callback([o, &action] { action = [o] { return run_train(*o); }; });
 }
 

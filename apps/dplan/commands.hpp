@@ -5,6 +5,8 @@
 
 #include <CLI/CLI.hpp>
 #include <functional>
+#include <string>
+#include <vector>
 
 namespace dplan::cli {
 
@@ -33,6 +35,10 @@ struct CommandRegistrar {
 
 /// Registers every subcommand in order.
 void register_all_commands(CLI::App& app, Action& action);
+
+/// The process's command line (main() records it before parsing): `--nproc` restarts it per rank.
+void set_command_line(int argc, char** argv);
+const std::vector<std::string>& command_line();
 
 /// Printed by `dplan --version`.
 std::string version_text();

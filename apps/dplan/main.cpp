@@ -22,6 +22,7 @@ int main(int argc, char** argv) {
   bool verbose = false;
   app.add_flag("-v,--verbose", verbose, "Debug logging");
   Action action;
+  set_command_line(argc, argv);
   register_all_commands(app, action);
   try {
     app.parse(argc, argv);

@@ -1,6 +1,7 @@
 #include "dplan/train/bench.hpp"
 
 #include <ATen/record_function.h>
+#include <fmt/format.h>
 #include <torch/csrc/autograd/profiler_legacy.h>
 #include <torch/torch.h>
 
@@ -15,6 +16,7 @@
 #include "dplan/core/error.hpp"
 #include "dplan/model/flops.hpp"
 #include "dplan/model/inputs.hpp"
+#include "dplan/train/distributed.hpp"
 #include "dplan/train/schedule.hpp"
 
 namespace dplan::train {
@@ -220,7 +222,13 @@ TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions&
   torch::set_num_threads(options.threads);
   detail::install_caching_cpu_allocator();
   const model::ModelConfig mcfg = detail::model_config(config);
-  const std::int64_t b = options.batch_size > 0 ? options.batch_size : config.batch_size;
+  // Ranks started by `--nproc` (or any launcher) share the global batch.
+  DistributedContext dist = DistributedContext::from_environment(std::chrono::minutes(2));
+  const std::int64_t global_b = options.batch_size > 0 ? options.batch_size : config.batch_size;
+  if (global_b % dist.world_size() != 0)
+    throw ConfigError("bench train", "batch_size",
+                      fmt::format("{} does not split over {} ranks", global_b, dist.world_size()));
+  const std::int64_t b = global_b / dist.world_size();
   const model::Normalization norm = model::Normalization::official();
   const torch::Device device(torch::kCPU);
   at::Generator gen = model::make_generator(options.seed);
@@ -240,10 +248,12 @@ TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions&
                           torch::optim::AdamWOptions(config.lr).weight_decay(config.weight_decay));
   const TensorMap batch = synthetic_batch(mcfg, b, gen);
   std::vector<std::size_t> ids(static_cast<std::size_t>(b));
-  std::iota(ids.begin(), ids.end(), 0);
+  std::iota(ids.begin(), ids.end(), static_cast<std::size_t>(dist.rank() * b));
+  if (dist.distributed()) dist.broadcast(net->parameters());
 
   struct StepTimes {
-    double step = 0, data = 0, forward = 0, backward = 0, clip = 0, adamw = 0, ema = 0;
+    double step = 0, data = 0, forward = 0, backward = 0, allreduce = 0, clip = 0, adamw = 0,
+           ema = 0;
   };
   auto one_step = [&](int it) {
     StepTimes st;
@@ -265,6 +275,9 @@ TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions&
       terms.loss.backward();
     }
     st.backward = ms_since(t);
+    t = Clock::now();
+    if (dist.distributed()) dist.average_gradients(net->parameters());
+    st.allreduce = ms_since(t);
     t = Clock::now();
     if (config.grad_clip > 0.0)
       torch::nn::utils::clip_grad_norm_(net->parameters(), config.grad_clip);
@@ -294,7 +307,9 @@ TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions&
   r.config = config.name;
   r.model = mcfg.name;
   r.parameters = net->parameter_count();
-  r.batch_size = static_cast<int>(b);
+  r.batch_size = static_cast<int>(global_b);
+  r.ranks = dist.world_size();
+  r.rank = dist.rank();
   r.threads = options.threads;
   r.steps = options.steps;
   {
@@ -303,7 +318,8 @@ TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions&
     r.median_step_ms = quantile(v, 0.5);
     r.p90_step_ms = quantile(v, 0.9);
   }
-  r.samples_per_s = static_cast<double>(b) / (r.median_step_ms * 1e-3);
+  r.samples_per_s = static_cast<double>(global_b) / (r.median_step_ms * 1e-3);
+  r.allreduce_ms = median_of(&StepTimes::allreduce);
   r.forward_ms = median_of(&StepTimes::forward);
   r.backward_ms = median_of(&StepTimes::backward);
   {
@@ -320,15 +336,20 @@ TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions&
   all.lanes = mcfg.lane_num;
   all.neighbors = mcfg.predicted_neighbor_num;
   const model::PlanFlops f = model::plan_flops(mcfg, all, 1, 1, false);
-  r.step_flops = 3.0 * f.total() * static_cast<double>(b);
+  r.step_flops = 3.0 * f.total() * static_cast<double>(global_b);
+  // Every rank measures its core's GEMM rate at once (they share the memory system); the
+  // ceiling is their sum.
+  if (dist.distributed()) dist.barrier();
   r.gemm_gflops = measure_gemm_gflops();
+  if (dist.distributed()) r.gemm_gflops = dist.average(r.gemm_gflops) * dist.world_size();
   r.floor_ms = r.step_flops / (r.gemm_gflops * 1e9) * 1e3;
-  r.ceiling_samples_per_s = static_cast<double>(b) / (r.floor_ms * 1e-3);
+  r.ceiling_samples_per_s = static_cast<double>(global_b) / (r.floor_ms * 1e-3);
   if (options.profile) {
     TrainProfile& pr = r.profile;
     pr.phases = {{"data", median_of(&StepTimes::data), 1},
                  {"forward (model + loss)", median_of(&StepTimes::forward), 1},
                  {"backward", median_of(&StepTimes::backward), 1},
+                 {"all-reduce", median_of(&StepTimes::allreduce), 1},
                  {"clip", median_of(&StepTimes::clip), 1},
                  {"AdamW", median_of(&StepTimes::adamw), 1},
                  {"EMA", median_of(&StepTimes::ema), 1}};

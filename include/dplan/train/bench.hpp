@@ -51,8 +51,10 @@ struct TrainBenchResult {
   std::string config;
   std::string model;
   std::int64_t parameters = 0;
-  int batch_size = 0;
-  int threads = 1;
+  int batch_size = 0;          ///< global: split over the ranks
+  int threads = 1;             ///< per rank
+  int ranks = 1;               ///< data-parallel ranks (WORLD_SIZE)
+  int rank = 0;                ///< this process's
   int steps = 0;
   double median_step_ms = 0.0;
   double p90_step_ms = 0.0;
@@ -61,8 +63,9 @@ struct TrainBenchResult {
   double backward_ms = 0.0;
   double optimizer_ms = 0.0;   ///< clipping + AdamW + EMA
   double data_ms = 0.0;        ///< augmentation + re-centring + normalisation of the batch
+  double allreduce_ms = 0.0;   ///< the gradients' all-reduce (ranks > 1)
   double step_flops = 0.0;     ///< matrix-multiply operations of a step (3x the forward's)
-  double gemm_gflops = 0.0;    ///< measured now, `threads` threads, 512^3 float32
+  double gemm_gflops = 0.0;    ///< measured now, `threads` threads, 512^3 float32, summed over ranks
   double floor_ms = 0.0;       ///< step_flops / gemm rate
   double ceiling_samples_per_s = 0.0;
   TrainProfile profile;        ///< filled when TrainBenchOptions::profile

@@ -281,7 +281,8 @@ std::uint64_t draw_seed(const c10::optional<at::Generator>& generator) {
       generator.has_value() ? *generator : at::detail::getDefaultCPUGenerator();
   auto* impl = at::check_generator<at::CPUGeneratorImpl>(g);
   std::lock_guard<std::mutex> lock(impl->mutex_);
-  return impl->random64();
+  static const std::uint64_t salt = std::getenv("DPLAN_DROPOUT_SALT") != nullptr ? std::strtoull(std::getenv("DPLAN_DROPOUT_SALT"), nullptr, 10) : 0;
+  return impl->random64() ^ (salt * 0x9E3779B97F4A7C15ULL);
 }
 
 std::uint32_t dropout_threshold(double keep) {

@@ -3,6 +3,8 @@
 #include <c10/core/Allocator.h>
 #include <c10/core/CPUAllocator.h>
 
+#include <unistd.h>
+
 #include <cstdlib>
 #include <cstring>
 #include <mutex>
@@ -129,7 +131,10 @@ class CachingCpuAllocator final : public c10::Allocator {
 void install_caching_cpu_allocator() {
   static std::once_flag once;
   std::call_once(once, [] {
-    std::size_t cap_mb = 8192;
+    // Default cap: half the physical memory (the paper config at batch 128 holds 10 GiB).
+    std::size_t cap_mb = static_cast<std::size_t>(::sysconf(_SC_PHYS_PAGES)) *
+                         static_cast<std::size_t>(::sysconf(_SC_PAGESIZE)) / 2 >> 20;
+    if (cap_mb == 0) cap_mb = 8192;
     if (const char* v = std::getenv("DPLAN_CPU_CACHE_MB")) cap_mb = std::strtoull(v, nullptr, 10);
     if (cap_mb == 0) return;
     pool().cap = cap_mb << 20;

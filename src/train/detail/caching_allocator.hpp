@@ -7,8 +7,8 @@
 //
 //   install_caching_cpu_allocator();   // once, before the first training step
 //
-// Buffers stay cached up to a cap (DPLAN_CPU_CACHE_MB, default 8192); freeing beyond it goes
-// back to the system. Thread-safe. Tensors allocated before installation keep their allocator.
+// Buffers stay cached up to a cap (DPLAN_CPU_CACHE_MB, default half the physical memory);
+// freeing beyond it goes back to the system. Thread-safe. Tensors allocated before installation keep their allocator.
 #pragma once
 
 #include <cstddef>
