@@ -76,6 +76,42 @@ if(DPLAN_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
 endif()
+
+# ---- install: cmake --install BUILD --prefix PREFIX (docs/api.md) ------------------------------
+# bin/dplan, the static libraries, the public headers, share/dplan/models and the CMake package
+# (find_package(dplan) -> dplan::<module>).
+include(CMakePackageConfigHelpers)
+set(DPLAN_INSTALL_CMAKEDIR ${CMAKE_INSTALL_LIBDIR}/cmake/dplan)
+set(DPLAN_INSTALL_MODELDIR ${CMAKE_INSTALL_DATADIR}/dplan/models)
+install(DIRECTORY include/dplan DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(FILES ${PROJECT_BINARY_DIR}/generated/dplan/core/version.hpp
+        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/dplan/core)
+install(FILES ${PROJECT_BINARY_DIR}/generated/dplan/scenario.pb.h
+        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/dplan)
+install(FILES models/dplan-world.dpt models/dplan-world-official.dpt models/README.md
+              models/train_world.json
+        DESTINATION ${DPLAN_INSTALL_MODELDIR})
+if(TARGET dplan)
+  install(TARGETS dplan RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+endif()
+if(TARGET dplan_world)
+  set(DPLAN_PACKAGE_WITH_WORLD TRUE)
+else()
+  set(DPLAN_PACKAGE_WITH_WORLD FALSE)
+endif()
+if(TARGET dplan_viz)
+  set(DPLAN_PACKAGE_WITH_VIZ TRUE)
+else()
+  set(DPLAN_PACKAGE_WITH_VIZ FALSE)
+endif()
+install(EXPORT dplanTargets NAMESPACE dplan:: DESTINATION ${DPLAN_INSTALL_CMAKEDIR})
+configure_package_config_file(cmake/dplanConfig.cmake.in
+  ${PROJECT_BINARY_DIR}/dplanConfig.cmake INSTALL_DESTINATION ${DPLAN_INSTALL_CMAKEDIR}
+  PATH_VARS DPLAN_INSTALL_MODELDIR)
+write_basic_package_version_file(${PROJECT_BINARY_DIR}/dplanConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${PROJECT_BINARY_DIR}/dplanConfig.cmake ${PROJECT_BINARY_DIR}/dplanConfigVersion.cmake
+        DESTINATION ${DPLAN_INSTALL_CMAKEDIR})
 if(DPLAN_BUILD_BENCH)
   add_subdirectory(bench)
 endif()

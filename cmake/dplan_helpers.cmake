@@ -1,4 +1,5 @@
 # Shared build helpers: warnings, sanitizers, the test helper and the git revision.
+include(GNUInstallDirs)
 
 add_library(dplan_warnings INTERFACE)
 target_compile_options(dplan_warnings INTERFACE -Wall -Wextra -Wno-unused-parameter
@@ -9,6 +10,8 @@ if(DPLAN_WERROR)
 endif()
 
 add_library(dplan_sanitizers INTERFACE)
+# Static libraries carry their private link dependencies into the export: these two go too.
+install(TARGETS dplan_warnings dplan_sanitizers EXPORT dplanTargets)
 if(DPLAN_SANITIZE)
   target_compile_options(dplan_sanitizers INTERFACE -fsanitize=address,undefined
                          -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
@@ -16,16 +19,23 @@ if(DPLAN_SANITIZE)
 endif()
 
 # dplan_library(NAME SOURCES ... DEPS ...): one library per module, public headers in include/.
+# Installed into the `dplanTargets` export as dplan::<module> (dplan_model -> dplan::model).
 function(dplan_library name)
   cmake_parse_arguments(ARG "" "" "SOURCES;PUBLIC_DEPS;PRIVATE_DEPS" ${ARGN})
   add_library(${name} ${ARG_SOURCES})
+  string(REGEX REPLACE "^dplan_" "" short ${name})
   add_library(dplan::${name} ALIAS ${name})
+  add_library(dplan::${short} ALIAS ${name})
+  set_target_properties(${name} PROPERTIES EXPORT_NAME ${short})
   target_include_directories(${name} PUBLIC
     $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
-    $<BUILD_INTERFACE:${PROJECT_BINARY_DIR}/generated>)
+    $<BUILD_INTERFACE:${PROJECT_BINARY_DIR}/generated>
+    $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR}/src)
   target_link_libraries(${name} PUBLIC ${ARG_PUBLIC_DEPS} PRIVATE ${ARG_PRIVATE_DEPS}
                         dplan_warnings dplan_sanitizers)
+  install(TARGETS ${name} EXPORT dplanTargets
+          ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 endfunction()
 
 # dplan_add_test(NAME SOURCES ... LIBS ... LABELS ...): one GoogleTest executable, one CTest entry.

@@ -20,8 +20,11 @@ add_custom_command(
   DEPENDS ${PROJECT_SOURCE_DIR}/proto/dplan/scenario.proto protobuf::protoc
   COMMENT "protoc dplan/scenario.proto")
 add_library(dplan_proto STATIC ${DPLAN_PROTO_OUT}/scenario.pb.cc)
-target_include_directories(dplan_proto PUBLIC ${PROJECT_BINARY_DIR}/generated)
+target_include_directories(dplan_proto PUBLIC $<BUILD_INTERFACE:${PROJECT_BINARY_DIR}/generated>
+                           $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_link_libraries(dplan_proto PUBLIC protobuf::libprotobuf)
+set_target_properties(dplan_proto PROPERTIES EXPORT_NAME proto)
+install(TARGETS dplan_proto EXPORT dplanTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
 
 
 dplan_library(dplan_scenario

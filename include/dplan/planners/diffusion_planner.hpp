@@ -50,7 +50,9 @@ struct DiffusionPlannerConfig {
   void validate() const;
 };
 
-/// The shipped model: $DPLAN_MODEL if set, else models/dplan-world.dpt of the source tree.
+/// The shipped model: $DPLAN_MODEL if set; else, for a program installed in PREFIX/bin,
+/// PREFIX/share/dplan/models/dplan-world.dpt when it exists; else models/dplan-world.dpt of
+/// the source tree the library was built from.
 std::string default_checkpoint();
 
 /// One plan in the world frame.

@@ -85,6 +85,15 @@ void DiffusionPlannerConfig::validate() const {
 
 std::string default_checkpoint() {
   if (const char* env = std::getenv("DPLAN_MODEL"); env != nullptr && *env != '\0') return env;
+  // An installed program (PREFIX/bin) finds the model the package installed in
+  // PREFIX/share/dplan/models; a build tree's, the source tree's.
+  std::error_code ec;
+  const std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+  if (!ec) {
+    const auto installed =
+        exe.parent_path().parent_path() / "share" / "dplan" / "models" / "dplan-world.dpt";
+    if (std::filesystem::exists(installed, ec)) return installed.string();
+  }
   return DPLAN_DEFAULT_MODEL;
 }
 
