@@ -75,30 +75,10 @@ double cpu_ms() {
   return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) * 1e-6;
 }
 
-struct GemmRate {
-  double wall_gflops = 0, cpu_gflops = 0;
-};
-
 // Single-core float32 GEMM rate (512^3, ATen's BLAS), median of 15, by wall and CPU time.
-GemmRate gemm_rate() {
+model::GemmRate gemm_rate() {
   set_threads(1);
-  torch::NoGradGuard g;
-  auto gen = model::make_generator(3);
-  const std::int64_t n = 512;
-  auto a = torch::randn({n, n}, gen), b = torch::randn({n, n}, gen);
-  auto c = torch::empty({n, n});
-  std::vector<double> ms, cpu;
-  for (int i = 0; i < 18; ++i) {
-    auto t0 = Clock::now();
-    const double c0 = cpu_ms();
-    at::mm_out(c, a, b);
-    if (i >= 3) {
-      ms.push_back(ms_since(t0));
-      cpu.push_back(cpu_ms() - c0);
-    }
-  }
-  const double flop = 2.0 * n * n * n;
-  return {flop / (percentile(ms, 0.5) * 1e-3) / 1e9, flop / (percentile(cpu, 0.5) * 1e-3) / 1e9};
+  return model::blas_gemm_rate(512, 15);
 }
 
 model::ModelInputs load_scene(const BenchOptions& o, const model::ModelConfig& cfg) {
@@ -115,7 +95,7 @@ model::ModelInputs load_scene(const BenchOptions& o, const model::ModelConfig& c
 
 int run_bench_plan(const BenchOptions& o) {
   const bool tuned = !o.no_tune_allocator && model::tune_allocator_for_inference();
-  const GemmRate rate = gemm_rate();
+  const model::GemmRate rate = gemm_rate();
   const double gflops = rate.wall_gflops;
   const double kernel_gflops = model::linear_gflops();  // one thread, as gemm_rate()
   set_threads(o.threads);

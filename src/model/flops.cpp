@@ -3,6 +3,7 @@
 #include <torch/torch.h>
 
 #include <algorithm>
+#include <chrono>
 #include <ctime>
 #include <vector>
 
@@ -104,25 +105,54 @@ PlanFlops plan_flops(const ModelConfig& c, const SceneCounts& s, std::int64_t sa
   return f;
 }
 
+namespace {
+
+double process_cpu_ms() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) * 1e-6;
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const std::size_t m = v.size() / 2;
+  return v.size() % 2 == 1 ? v[m] : 0.5 * (v[m - 1] + v[m]);
+}
+
+}  // namespace
+
+GemmRate blas_gemm_rate(std::int64_t n, int reps) {
+  torch::NoGradGuard no_grad;
+  auto gen = make_generator(3);
+  const auto a = torch::randn({n, n}, gen), b = torch::randn({n, n}, gen);
+  auto c = torch::empty({n, n});
+  std::vector<double> wall, cpu;
+  for (int i = 0; i < reps + 3; ++i) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const double c0 = process_cpu_ms();
+    torch::mm_out(c, a, b);
+    if (i < 3) continue;
+    wall.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    cpu.push_back(process_cpu_ms() - c0);
+  }
+  const double flop = 2.0 * static_cast<double>(n * n * n);
+  return {flop / (median(wall) * 1e-3) * 1e-9, flop / (median(cpu) * 1e-3) * 1e-9};
+}
+
 double linear_gflops(std::int64_t n, int reps) {
   torch::NoGradGuard no_grad;
   auto gen = make_generator(5);
   auto x = torch::randn({n, n}, gen), w = torch::randn({n, n}, gen), b = torch::randn({n}, gen);
   detail::LinearKernel kernel;
-  auto cpu_ms = [] {
-    timespec ts{};
-    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-    return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) * 1e-6;
-  };
   std::vector<double> ms;
   for (int i = 0; i < reps + 2; ++i) {
-    const double c0 = cpu_ms();
+    const double c0 = process_cpu_ms();
     auto y = linear(x, w, b, &kernel);
-    if (i >= 2) ms.push_back(cpu_ms() - c0);
+    if (i >= 2) ms.push_back(process_cpu_ms() - c0);
   }
   std::sort(ms.begin(), ms.end());
-  const double median = ms[ms.size() / 2];
-  return 2.0 * static_cast<double>(n * n * n) / (median * 1e-3) / 1e9;
+  const double med = ms[ms.size() / 2];
+  return 2.0 * static_cast<double>(n * n * n) / (med * 1e-3) / 1e9;
 }
 
 }  // namespace dplan::model

@@ -200,21 +200,7 @@ void TrainBenchOptions::validate() const {
   if (profile_steps < 1) throw ConfigError("bench train", "profile_steps", "must be >= 1");
 }
 
-double measure_gemm_gflops(int reps) {
-  torch::NoGradGuard no_grad;
-  const std::int64_t n = 512;
-  const auto a = torch::randn({n, n});
-  const auto bm = torch::randn({n, n});
-  auto c = torch::empty({n, n});
-  for (int i = 0; i < 3; ++i) torch::mm_out(c, a, bm);
-  std::vector<double> rates;
-  for (int i = 0; i < reps; ++i) {
-    const auto t0 = Clock::now();
-    torch::mm_out(c, a, bm);
-    rates.push_back(2.0 * static_cast<double>(n * n * n) / (ms_since(t0) * 1e-3) * 1e-9);
-  }
-  return quantile(rates, 0.5);
-}
+double measure_gemm_gflops(int reps) { return model::blas_gemm_rate(512, reps).wall_gflops; }
 
 TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions& options) {
   config.validate();

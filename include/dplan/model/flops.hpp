@@ -38,6 +38,15 @@ struct PlanFlops {
 PlanFlops plan_flops(const ModelConfig& config, const SceneCounts& counts, std::int64_t samples,
                      std::int64_t evaluations, bool skip_missing_neighbors);
 
+/// ATen's float32 BLAS on an n x n x n product (torch::mm_out) with the current intra-op
+/// thread count, median of `reps` after 3 untimed, by wall time and by process CPU time: the
+/// GEMM ceiling that `dplan bench plan` and `dplan bench train` measure in the same run.
+struct GemmRate {
+  double wall_gflops = 0.0;
+  double cpu_gflops = 0.0;
+};
+GemmRate blas_gemm_rate(std::int64_t n = 512, int reps = 15);
+
 /// The rate of the model's own linear (model::linear: the prepacked kernel where this CPU has
 /// it, else ATen's BLAS) on an n x n x n product with the current intra-op thread count, in
 /// GFLOP/s of process CPU time, median of `reps`. The model's compute floor on this machine is

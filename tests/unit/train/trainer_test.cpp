@@ -233,8 +233,13 @@ TEST_F(Trainer, TwoRanksGiveTheWeightsOfOneProcess) {
   // gradient is zero in exact arithmetic (biases in front of a LayerNorm): there the summation
   // order's rounding noise is all Adam sees, and it moves such a weight by up to lr per step in
   // either direction, which leaves the network's outputs unchanged.
+  // `--nproc 2` starts the same two ranks itself: the same weights, bit for bit.
+  r = test::run_command(common + (dir_ / "nproc").string() + " --nproc 2");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
   const model::Checkpoint one = model::load_checkpoint(dir_ / "one" / "model.dpt");
   const model::Checkpoint two = model::load_checkpoint(dir_ / "two" / "model.dpt");
+  const model::Checkpoint launched = model::load_checkpoint(dir_ / "nproc" / "model.dpt");
+  for (const auto& [k, v] : two.weights) EXPECT_TRUE(torch::equal(v, launched.weights.at(k))) << k;
   const double drift = 2.0 * 5e-4 * 6;
   for (const auto& [k, v] : one.weights) {
     ASSERT_TRUE(two.weights.count(k)) << k;
@@ -255,6 +260,22 @@ TEST_F(Trainer, TwoRanksGiveTheWeightsOfOneProcess) {
   const auto yb = net_b->forward(in, x_t, t);
   EXPECT_TRUE(torch::allclose(ya, yb, 1e-3, 1e-4))
       << "max diff " << (ya - yb).abs().max().item<double>();
+}
+
+TEST_F(Trainer, BenchTrainSplitsTheBatchOverLaunchedRanks) {
+  const fs::path dplan = test::dplan_executable();
+  if (!fs::exists(dplan)) GTEST_SKIP() << "dplan executable not built";
+  auto r = test::run_command(dplan.string() +
+                             " bench train --config tiny --batch-size 4 --steps 1 --warmup 0 "
+                             "--nproc 2 --json");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("\"ranks\":2"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("\"batch_size\":4"), std::string::npos) << r.output;
+  // An odd batch does not split over two ranks: a clear error, a non-zero exit.
+  r = test::run_command(dplan.string() +
+                        " bench train --config tiny --batch-size 3 --steps 1 --nproc 2 --json");
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("batch_size"), std::string::npos) << r.output;
 }
 
 TEST_F(Trainer, ARankWithoutItsPeerFailsClearly) {
