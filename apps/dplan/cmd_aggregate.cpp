@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "commands.hpp"
+#include "training_env.hpp"
 #include "dplan/aggregate/rounds.hpp"
 #include "dplan/core/error.hpp"
 
@@ -48,6 +49,7 @@ std::vector<T> split_list(const std::string& s, const char* field) {
 }
 
 int run_aggregate(const AggregateCliOptions& o, CLI::App* cmd) {
+  apply_training_environment();
   aggregate::AggregateConfig cfg;
   if (!o.config.empty()) {
     std::ifstream in(o.config);

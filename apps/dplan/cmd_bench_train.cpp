@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "commands.hpp"
+#include "training_env.hpp"
 #include "dplan/train/bench.hpp"
 #include "dplan/train/config.hpp"
 #include "dplan/train/launch.hpp"
@@ -59,6 +60,7 @@ std::string profile_markdown(const train::TrainBenchResult& r) {
 }
 
 int run_bench_train(const BenchTrainOptions& o) {
+  apply_training_environment();
   if (o.nproc > 1) {
     train::LaunchSpec spec;
     spec.nproc = o.nproc;

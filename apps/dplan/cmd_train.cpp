@@ -5,6 +5,7 @@
 #include <iostream>
 
 #include "commands.hpp"
+#include "training_env.hpp"
 #include "dplan/train/launch.hpp"
 #include "dplan/train/trainer.hpp"
 
@@ -44,6 +45,7 @@ struct TrainCliOptions {
 };
 
 int run_train(const TrainCliOptions& o) {
+  apply_training_environment();
   if (o.nproc > 1) {
     // torchrun's job: N ranks of this same command, one thread each unless --threads says.
     train::LaunchSpec spec;

@@ -64,6 +64,10 @@ torch::Tensor linear(const torch::Tensor& x, const torch::Tensor& weight, const 
 
 const char* linear_kernel_isa() { return detail::LinearKernel::isa(); }
 
+void set_fused_training_kernels(bool on) { detail::set_fused_kernels(on); }
+bool fused_training_kernels() { return detail::fused_kernels(); }
+void set_dropout_stream(std::uint64_t stream) { detail::set_dropout_stream(stream); }
+
 DenseImpl::DenseImpl(std::int64_t in_features, std::int64_t out_features, bool with_bias)
     : kernel_(std::make_unique<detail::LinearKernel>()) {
   // Values come from DiffusionPlannerImpl::reset_parameters (the official init) or a checkpoint.

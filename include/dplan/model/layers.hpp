@@ -68,6 +68,15 @@ torch::Tensor linear(const torch::Tensor& x, const torch::Tensor& weight, const 
 /// The instruction set of that kernel: "avx512", "avx2" or "none" (DPLAN_GEMM=off|avx2 caps it).
 const char* linear_kernel_isa();
 
+/// The fused training kernels (dropout, the attention's small products; docs/training.md,
+/// "Speed"): on by default; off routes training through plain ATen ops with the same dropout
+/// masks. Process-wide.
+void set_fused_training_kernels(bool on);
+bool fused_training_kernels();
+/// Another stream of dropout masks (default 0): to measure how much a training curve owes to
+/// its random masks. Process-wide.
+void set_dropout_stream(std::uint64_t stream);
+
 /// nn.Linear(in, out): parameters `weight` [out, in] and `bias` [out].
 class DenseImpl : public torch::nn::Module {
  public:

@@ -7,6 +7,7 @@
 //   // runs/cpu: config.json, metrics.jsonl, checkpoints/state.pt, model.dpt (EMA weights)
 #pragma once
 
+#include <cstdint>
 #include <filesystem>
 #include <functional>
 #include <string>
@@ -35,6 +36,11 @@ struct TrainHooks {
 /// stopped (weights, EMA, optimiser, schedule, random state, data order); the config must be the
 /// one in RUN/config.json. Checkpoints are written atomically (temporary file, fsync, rename).
 /// Distributed when WORLD_SIZE > 1 (see distributed.hpp); rank 0 writes the run directory.
+/// The training step's CPU buffer cache (docs/training.md, "Speed"): at most `mb` MiB of freed
+/// buffers kept for reuse; 0 turns the cache off; a negative value, the default (half the
+/// physical memory). Takes effect if set before the first training step of the process.
+void set_cpu_cache_limit_mb(std::int64_t mb);
+
 TrainResult train(TrainConfig cfg, const std::filesystem::path& run_dir, bool resume,
                   const TrainHooks& hooks = {});
 

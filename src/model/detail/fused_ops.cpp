@@ -9,8 +9,6 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
-#include <cstdlib>
-#include <cstring>
 #include <mutex>
 
 namespace dplan::model::detail {
@@ -18,11 +16,13 @@ namespace dplan::model::detail {
 namespace {
 
 std::atomic<bool>& fused_flag() {
-  static std::atomic<bool> on{[] {
-    const char* v = std::getenv("DPLAN_FUSED");
-    return v == nullptr || (std::strcmp(v, "off") != 0 && std::strcmp(v, "0") != 0);
-  }()};
+  static std::atomic<bool> on{true};
   return on;
+}
+
+std::atomic<std::uint64_t>& dropout_salt() {
+  static std::atomic<std::uint64_t> salt{0};
+  return salt;
 }
 
 // Elements per parallel chunk (the mask depends on the element index only).
@@ -270,6 +270,9 @@ torch::Tensor small_bmm(const torch::Tensor& a, const torch::Tensor& b, bool tra
 }
 
 bool fused_kernels() { return fused_flag().load(std::memory_order_relaxed); }
+void set_dropout_stream(std::uint64_t stream) {
+  dropout_salt().store(stream, std::memory_order_relaxed);
+}
 void set_fused_kernels(bool on) { fused_flag().store(on, std::memory_order_relaxed); }
 
 bool fused_supported(const torch::Tensor& x) {
@@ -281,8 +284,7 @@ std::uint64_t draw_seed(const c10::optional<at::Generator>& generator) {
       generator.has_value() ? *generator : at::detail::getDefaultCPUGenerator();
   auto* impl = at::check_generator<at::CPUGeneratorImpl>(g);
   std::lock_guard<std::mutex> lock(impl->mutex_);
-  static const std::uint64_t salt = std::getenv("DPLAN_DROPOUT_SALT") != nullptr ? std::strtoull(std::getenv("DPLAN_DROPOUT_SALT"), nullptr, 10) : 0;
-  return impl->random64() ^ (salt * 0x9E3779B97F4A7C15ULL);
+  return impl->random64() ^ (dropout_salt().load(std::memory_order_relaxed) * 0x9E3779B97F4A7C15ULL);
 }
 
 std::uint32_t dropout_threshold(double keep) {

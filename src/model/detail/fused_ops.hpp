@@ -11,8 +11,8 @@
 // by a 32-bit hash of (seed, i); it does not depend on the thread count or on the tensor's
 // dtype, so the fused and the reference path draw the same mask. Only CPU float32 tensors go
 // through the kernels (fused_supported()); the callers keep ATen's ops for the rest.
-// set_fused_kernels(false) (or DPLAN_FUSED=off) routes everything through the reference ops,
-// for the gradient-match test and for measuring the gain.
+// set_fused_kernels(false) routes everything through the reference ops, for the
+// gradient-match test and for measuring the gain (the CLI maps DPLAN_FUSED=off onto it).
 #pragma once
 
 #include <ATen/core/Generator.h>
@@ -23,9 +23,11 @@
 
 namespace dplan::model::detail {
 
-/// Whether the fused kernels are in use (default: on, unless DPLAN_FUSED=off).
+/// Whether the fused kernels are in use (default: on).
 bool fused_kernels();
 void set_fused_kernels(bool on);
+/// Another stream of dropout masks: every seed drawn is mixed with `stream` (default 0).
+void set_dropout_stream(std::uint64_t stream);
 
 /// Whether `x` can take the fused kernels (CPU float32, and fused_kernels()).
 bool fused_supported(const torch::Tensor& x);

@@ -5,6 +5,8 @@
 
 #include <unistd.h>
 
+#include <atomic>
+#include <cstdint>
 #include <cstdlib>
 #include <cstring>
 #include <mutex>
@@ -13,7 +15,7 @@
 #include <unordered_map>
 #include <vector>
 
-namespace dplan::train::detail {
+namespace dplan::train {
 
 namespace {
 
@@ -126,18 +128,29 @@ class CachingCpuAllocator final : public c10::Allocator {
   }
 };
 
+std::atomic<std::int64_t>& cap_setting() {
+  static std::atomic<std::int64_t> mb{-1};  // -1: the default
+  return mb;
+}
+
 }  // namespace
+
+void set_cpu_cache_limit_mb(std::int64_t mb) { cap_setting().store(mb); }
+
+namespace detail {
 
 void install_caching_cpu_allocator() {
   static std::once_flag once;
   std::call_once(once, [] {
     // Default cap: half the physical memory (the paper config at batch 128 holds 10 GiB).
-    std::size_t cap_mb = static_cast<std::size_t>(::sysconf(_SC_PHYS_PAGES)) *
-                         static_cast<std::size_t>(::sysconf(_SC_PAGESIZE)) / 2 >> 20;
-    if (cap_mb == 0) cap_mb = 8192;
-    if (const char* v = std::getenv("DPLAN_CPU_CACHE_MB")) cap_mb = std::strtoull(v, nullptr, 10);
+    std::int64_t cap_mb = cap_setting().load();
+    if (cap_mb < 0) {
+      cap_mb = static_cast<std::int64_t>(static_cast<std::size_t>(::sysconf(_SC_PHYS_PAGES)) *
+                                         static_cast<std::size_t>(::sysconf(_SC_PAGESIZE)) / 2 >> 20);
+      if (cap_mb <= 0) cap_mb = 8192;
+    }
     if (cap_mb == 0) return;
-    pool().cap = cap_mb << 20;
+    pool().cap = static_cast<std::size_t>(cap_mb) << 20;
     static CachingCpuAllocator allocator;
     c10::SetCPUAllocator(&allocator, /*priority=*/1);
   });
@@ -149,4 +162,5 @@ CacheStats caching_cpu_allocator_stats() {
   return {p.cached, p.live_bytes};
 }
 
-}  // namespace dplan::train::detail
+}  // namespace detail
+}  // namespace dplan::train

@@ -7,15 +7,18 @@
 //
 //   install_caching_cpu_allocator();   // once, before the first training step
 //
-// Buffers stay cached up to a cap (DPLAN_CPU_CACHE_MB, default half the physical memory);
-// freeing beyond it goes back to the system. Thread-safe. Tensors allocated before installation keep their allocator.
+// Buffers stay cached up to a cap (train::set_cpu_cache_limit_mb, default half the physical
+// memory); freeing beyond it goes back to the system. Thread-safe. Tensors allocated before
+// installation keep their allocator.
 #pragma once
 
 #include <cstddef>
 
+#include "dplan/train/trainer.hpp"
+
 namespace dplan::train::detail {
 
-/// Makes the caching allocator ATen's CPU allocator (idempotent; DPLAN_CPU_CACHE_MB=0: no-op).
+/// Makes the caching allocator ATen's CPU allocator (idempotent; a cap of 0: no-op).
 void install_caching_cpu_allocator();
 
 /// Bytes currently held in the cache (free, reusable) and handed out through it.
