@@ -9,7 +9,6 @@
 #include "training_env.hpp"
 #include "dplan/train/bench.hpp"
 #include "dplan/train/config.hpp"
-#include "dplan/train/launch.hpp"
 
 namespace dplan::cli {
 
@@ -61,13 +60,7 @@ std::string profile_markdown(const train::TrainBenchResult& r) {
 
 int run_bench_train(const BenchTrainOptions& o) {
   apply_training_environment();
-  if (o.nproc > 1) {
-    train::LaunchSpec spec;
-    spec.nproc = o.nproc;
-    const auto& all = command_line();
-    spec.args = train::without_option({all.begin() + 1, all.end()}, "--nproc");
-    return train::launch_local_ranks(spec);
-  }
+  if (o.nproc > 1) return relaunch_as_ranks(o.nproc);
   train::TrainConfig cfg = train::TrainConfig::named(o.config);
   cfg.data = "(synthetic)";  // the benchmark makes its own batches
   const train::TrainBenchResult r = train::bench_train(cfg, o.bench);

@@ -6,7 +6,6 @@
 
 #include "commands.hpp"
 #include "training_env.hpp"
-#include "dplan/train/launch.hpp"
 #include "dplan/train/trainer.hpp"
 
 namespace dplan::cli {
@@ -46,15 +45,10 @@ struct TrainCliOptions {
 
 int run_train(const TrainCliOptions& o) {
   apply_training_environment();
-  if (o.nproc > 1) {
-    // torchrun's job: N ranks of this same command, one thread each unless --threads says.
-    train::LaunchSpec spec;
-    spec.nproc = o.nproc;
-    const auto& all = command_line();
-    spec.args = train::without_option({all.begin() + 1, all.end()}, "--nproc");
-    if (o.threads <= 0) spec.args.insert(spec.args.end(), {"--threads", "1"});
-    return train::launch_local_ranks(spec);
-  }
+  // N ranks of this same command, one thread each unless --threads says.
+  if (o.nproc > 1)
+    return relaunch_as_ranks(o.nproc, o.threads > 0 ? std::vector<std::string>{}
+                                                    : std::vector<std::string>{"--threads", "1"});
   train::TrainConfig cfg = o.config.size() > 5 && o.config.substr(o.config.size() - 5) == ".json"
                                ? train::TrainConfig::load(o.config)
                                : train::TrainConfig::named(o.config);

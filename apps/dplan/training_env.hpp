@@ -1,5 +1,5 @@
-// The training commands' environment variables, mapped onto the library's settings (the
-// library reads none of these itself):
+// What the training commands (train, bench train, aggregate) share: `--nproc`, and their
+// environment variables mapped onto the library's settings (the library reads none of these):
 //   DPLAN_FUSED=off         the fused training kernels off (plain ATen ops, the same masks)
 //   DPLAN_DROPOUT_SALT=K    another stream of dropout masks (default 0)
 //   DPLAN_CPU_CACHE_MB=N    the training buffer cache's cap in MiB (0: off; default: half the RAM)
@@ -9,7 +9,11 @@
 #include <cstdlib>
 #include <string>
 
+#include <vector>
+
+#include "commands.hpp"
 #include "dplan/core/error.hpp"
+#include "dplan/train/launch.hpp"
 #include "dplan/model/layers.hpp"
 #include "dplan/train/trainer.hpp"
 
@@ -42,6 +46,17 @@ inline void apply_training_environment() {
     model::set_dropout_stream(static_cast<std::uint64_t>(env_integer("DPLAN_DROPOUT_SALT", v)));
   if (const char* v = std::getenv("DPLAN_CPU_CACHE_MB"); v != nullptr && *v != '\0')
     train::set_cpu_cache_limit_mb(env_integer("DPLAN_CPU_CACHE_MB", v));
+}
+
+/// torchrun's job for `--nproc N`: N ranks of this same command line without `--nproc`, plus
+/// `extra` arguments; returns the launcher's exit code.
+inline int relaunch_as_ranks(int nproc, const std::vector<std::string>& extra = {}) {
+  train::LaunchSpec spec;
+  spec.nproc = nproc;
+  const auto& all = command_line();
+  spec.args = train::without_option({all.begin() + 1, all.end()}, "--nproc");
+  spec.args.insert(spec.args.end(), extra.begin(), extra.end());
+  return train::launch_local_ranks(spec);
 }
 
 }  // namespace dplan::cli
