@@ -27,6 +27,28 @@
 namespace dplan::planners {
 namespace {
 
+// The planner's intra-op thread count for the duration of one plan, then the caller's again:
+// a planner's `threads` leaves the process's setting as it found it. (With OpenMP the count
+// that matters is the calling thread's; threads that start meanwhile inherit the last value.)
+class ThreadScope {
+ public:
+  explicit ThreadScope(int threads) : before_(at::get_num_threads()) {
+    if (threads > 0 && threads != before_) {
+      at::set_num_threads(threads);
+      changed_ = true;
+    }
+  }
+  ~ThreadScope() {
+    if (changed_) at::set_num_threads(before_);
+  }
+  ThreadScope(const ThreadScope&) = delete;
+  ThreadScope& operator=(const ThreadScope&) = delete;
+
+ private:
+  int before_;
+  bool changed_ = false;
+};
+
 torch::Tensor floats(const std::vector<float>& v, std::vector<int64_t> shape) {
   std::vector<int64_t> full{1};
   full.insert(full.end(), shape.begin(), shape.end());
@@ -198,7 +220,6 @@ DiffusionPlanner::DiffusionPlanner(DiffusionPlannerConfig config)
   impl_->net->eval();
   impl_->device = torch::Device(config_.device);
   impl_->net->to(impl_->device);
-  if (config_.threads > 0) at::set_num_threads(config_.threads);
   reseed(config_.seed);
   set_guidance(config_.guide, config_.guide_scale, config_.guide_mode);
 }
@@ -244,6 +265,7 @@ void DiffusionPlanner::initialize_impl(const sim::PlannerInitialization& init) {
 
 DiffusionPlan DiffusionPlanner::plan_sample(const features::FeatureSample& sample,
                                             std::int64_t now_us, const scenario::Map* map) {
+  const ThreadScope threads(config_.threads);
   DiffusionPlan out;
   try {
     if (!finite_pose(sample.ego_pose)) throw Error("the sample has no ego pose");
