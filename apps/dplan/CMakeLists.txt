@@ -2,7 +2,7 @@
 file(GLOB DPLAN_COMMAND_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cmd_*.cpp)
 # Subcommands of optional modules (DPLAN_SKIP_MODULES) go with their module.
 foreach(pair "world:dplan_world" "train:dplan_train" "render:dplan_viz" "report:dplan_viz"
-             "demo:dplan_viz" "demo:dplan_world" "demo:dplan_diffusion_planner" "plan:dplan_diffusion_planner" "bench_train:dplan_train" "guide:dplan_guidance" "aggregate:dplan_aggregate" "diagnose:dplan_aggregate")
+             "demo:dplan_viz" "demo:dplan_world" "demo:dplan_diffusion_planner" "plan:dplan_diffusion_planner" "bench_train:dplan_train" "aggregate:dplan_aggregate" "diagnose:dplan_aggregate")
   string(REPLACE ":" ";" pair "${pair}")
   list(GET pair 0 verb)
   list(GET pair 1 lib)

@@ -1,14 +1,18 @@
 #include "dplan/train/trainer.hpp"
 
 #include <fmt/format.h>
+#include <spdlog/spdlog.h>
 #include <torch/torch.h>
 
+#include <array>
 #include <chrono>
 #include <cstdlib>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <vector>
 
+#include "detail/caching_allocator.hpp"
 #include "detail/step.hpp"
 #include "dplan/core/atomic_file.hpp"
 #include "dplan/core/error.hpp"
@@ -18,7 +22,6 @@
 #include "dplan/model/diffusion_planner.hpp"
 #include "dplan/model/normalizer.hpp"
 #include "dplan/train/data.hpp"
-#include "detail/caching_allocator.hpp"
 #include "dplan/train/distributed.hpp"
 #include "dplan/train/schedule.hpp"
 
@@ -101,17 +104,28 @@ RunState load_state(const fs::path& path, model::DiffusionPlanner& net, ModelEma
 }
 
 // Keeps the metrics log consistent with a resumed run: lines after the checkpoint's step go.
+// A torn last line (the run was killed while appending it) goes too, with a warning; a
+// malformed line anywhere else is an error naming the file and the line.
 void truncate_metrics(const fs::path& log, std::int64_t step) {
   std::ifstream in(log);
   if (!in) return;
+  std::vector<std::string> lines;
+  for (std::string line; std::getline(in, line);) lines.push_back(line);
   std::string kept;
-  std::string line;
-  while (std::getline(in, line)) {
+  for (std::size_t i = 0; i < lines.size(); ++i) {
+    if (lines[i].empty()) continue;
+    json j;
     try {
-      const auto j = json::parse(line);
-      if (j.value("step", std::int64_t{0}) <= step) kept += line + "\n";
-    } catch (const std::exception&) {
+      j = json::parse(lines[i]);
+    } catch (const std::exception& e) {
+      if (i + 1 == lines.size()) {
+        spdlog::warn("{}: dropping a torn last line ({})", log.string(), e.what());
+        continue;
+      }
+      throw DataError(log.string(), fmt::format("line {}", i + 1),
+                      std::string("is not JSON: ") + e.what());
     }
+    if (j.value("step", std::int64_t{0}) <= step) kept += lines[i] + "\n";
   }
   write_file_atomic(log, kept);
 }
@@ -241,7 +255,14 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
   progress.set_quiet(hooks.quiet || !dist.is_main());
   progress.skip(static_cast<std::size_t>(st.step));
   TrainResult result;
+  // The state last written (epoch, batch, step): the end of the last epoch and the end of the
+  // run are the same state, written once.
+  std::array<std::int64_t, 3> saved{-1, -1, -1};
   auto checkpoint = [&]() {
+    const std::array<std::int64_t, 3> now{st.epoch, static_cast<std::int64_t>(st.batch_in_epoch),
+                                          st.step};
+    if (now == saved) return;
+    saved = now;
     dist.barrier();
     if (dist.is_main()) {
       save_state(state_path, st, net, ema.get(), opt, drop_gen);

@@ -153,6 +153,41 @@ TEST_F(Trainer, AResumedRunEqualsAnUninterruptedOne) {
                    weights_of(dir_ / "split" / "model.dpt", true));
 }
 
+// A run killed while appending to metrics.jsonl leaves a torn last line: the resume drops it.
+// A malformed line before the end is not a torn write: the resume refuses, naming the line.
+TEST_F(Trainer, ResumeDropsATornLastMetricsLineAndRefusesACorruptOne) {
+  TrainConfig c = small_config(dir_ / "s.db");
+  c.max_steps = 6;
+  TrainHooks stop_early;
+  stop_early.quiet = true;
+  stop_early.on_step = [](std::int64_t step, double) { return step < 3; };
+  (void)train(c, dir_ / "torn", false, stop_early);
+  const fs::path log = dir_ / "torn" / "metrics.jsonl";
+  std::ifstream in(log);
+  std::stringstream whole;
+  whole << in.rdbuf();
+  in.close();
+  {
+    std::ofstream out(log, std::ios::app);
+    out << "{\"step\": 4, \"lo";  // torn
+  }
+  TrainHooks quiet;
+  quiet.quiet = true;
+  EXPECT_EQ(train(c, dir_ / "torn", true, quiet).steps, 6);
+
+  (void)train(c, dir_ / "corrupt", false, stop_early);
+  {
+    std::ofstream out(dir_ / "corrupt" / "metrics.jsonl", std::ios::trunc);
+    out << "not json\n" << whole.str();
+  }
+  try {
+    (void)train(c, dir_ / "corrupt", true, quiet);
+    ADD_FAILURE() << "a corrupt metrics.jsonl was accepted";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("line 1"), std::string::npos) << e.what();
+  }
+}
+
 // The same through the command line with a real kill -9 (no chance to flush or checkpoint):
 // `dplan train --resume` after it ends with the weights of a run that was never interrupted.
 TEST_F(Trainer, KilledWithSigkillAndResumedEqualsAnUninterruptedRun) {
