@@ -9,6 +9,7 @@
 
 #include "dplan/core/error.hpp"
 #include "dplan/geometry/prepared_polygon.hpp"
+#include "dplan/scenario/graph_search.hpp"
 
 namespace dplan::planners {
 
@@ -37,50 +38,16 @@ std::vector<const Lane*> breadth_first_search(const scenario::Map& map, const La
                                               ElementId target_roadblock, int target_depth,
                                               bool* found) {
   const std::unordered_set<ElementId> allowed(candidates.begin(), candidates.end());
-  // A null entry separates depth levels, as in nuPlan.
-  std::deque<const Lane*> queue{start, nullptr};
-  std::map<std::pair<ElementId, int>, const Lane*> parent;
-  parent[{start->id, 1}] = nullptr;
-  const Lane* end_edge = start;
-  int end_depth = 1;
-  int depth = 1;
-  *found = false;
-  while (!queue.empty()) {
-    const Lane* current = queue.front();
-    queue.pop_front();
-    if (depth > target_depth) break;
-    if (current == nullptr) {
-      ++depth;
-      queue.push_back(nullptr);
-      if (queue.front() == nullptr) break;
-      continue;
-    }
-    if (current->roadblock_id == target_roadblock && depth == target_depth) {
-      end_edge = current;
-      end_depth = depth;
-      *found = true;
-      break;
-    }
-    for (ElementId id : current->outgoing) {
-      if (allowed.count(id) == 0) continue;
-      const Lane* next = map.lane(id);
-      if (next == nullptr) continue;
-      queue.push_back(next);
-      parent[{next->id, depth + 1}] = current;
-      end_edge = next;
-      end_depth = depth + 1;
-    }
-  }
-  std::vector<const Lane*> path{end_edge};
-  for (;;) {
-    auto it = parent.find({end_edge->id, end_depth});
-    if (it == parent.end() || it->second == nullptr) break;
-    end_edge = it->second;
-    --end_depth;
-    path.push_back(end_edge);
-  }
-  std::reverse(path.begin(), path.end());
-  return path;
+  return scenario::layered_bfs<Lane>(
+      start, target_depth,
+      [&](const Lane* lane, const auto& push) {
+        for (ElementId id : lane->outgoing)
+          if (allowed.count(id) != 0) push(map.lane(id));
+      },
+      [&](const Lane* lane, int depth) {
+        return lane->roadblock_id == target_roadblock && depth == target_depth;
+      },
+      found);
 }
 
 IdmPlanner::IdmPlanner(IdmPlannerConfig config) : config_(config) { config_.validate(); }

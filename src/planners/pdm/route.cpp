@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "dplan/core/error.hpp"
+#include "dplan/scenario/graph_search.hpp"
 #include "geometry/detail/boost_types.hpp"
 #include "planners/pdm/detail/lane_geometry.hpp"
 
@@ -174,52 +175,18 @@ RoadblockCandidates current_roadblock_candidates(const scenario::Map& map,
 std::vector<const Roadblock*> roadblock_bfs(const scenario::Map& map, const Roadblock* start,
                                             const std::vector<ElementId>& targets, int max_depth,
                                             bool forward, bool* found) {
-  *found = false;
-  if (start == nullptr) return {};
-  // A null entry separates depth levels, as in tuplan's deque.
-  std::deque<const Roadblock*> queue{start, nullptr};
-  std::map<std::pair<ElementId, int>, const Roadblock*> parent;
-  int depth = 1;
-  parent[{start->id, depth}] = nullptr;
-  const Roadblock* end_edge = start;
-  int end_depth = 1;
-  auto is_target = [&targets](ElementId id) {
-    return std::find(targets.begin(), targets.end(), id) != targets.end();
-  };
-  while (!queue.empty()) {
-    const Roadblock* current = queue.front();
-    queue.pop_front();
-    if (depth > max_depth) break;
-    if (current == nullptr) {
-      ++depth;
-      queue.push_back(nullptr);
-      if (queue.front() == nullptr) break;
-      continue;
-    }
-    if (is_target(current->id) && depth <= max_depth) {
-      end_edge = current;
-      end_depth = depth;
-      *found = true;
-      break;
-    }
-    for (ElementId id : forward ? current->outgoing : current->incoming) {
-      const Roadblock* next = map.roadblock(id);
-      if (next == nullptr) continue;
-      queue.push_back(next);
-      parent[{next->id, depth + 1}] = current;
-      end_edge = next;
-      end_depth = depth + 1;
-    }
-  }
-  std::vector<const Roadblock*> path{end_edge};
-  for (;;) {
-    auto it = parent.find({end_edge->id, end_depth});
-    if (it == parent.end() || it->second == nullptr) break;
-    end_edge = it->second;
-    --end_depth;
-    path.push_back(end_edge);
-  }
-  if (forward) std::reverse(path.begin(), path.end());
+  auto path = scenario::layered_bfs<Roadblock>(
+      start, max_depth,
+      [&](const Roadblock* block, const auto& push) {
+        for (ElementId id : forward ? block->outgoing : block->incoming) push(map.roadblock(id));
+      },
+      [&](const Roadblock* block, int depth) {
+        return std::find(targets.begin(), targets.end(), block->id) != targets.end() &&
+               depth <= max_depth;
+      },
+      found);
+  // A backward search's path runs against the driving direction: turn it back.
+  if (!forward) std::reverse(path.begin(), path.end());
   return path;
 }
 
