@@ -2,6 +2,7 @@
 //             [--device cpu|cuda]: the official training recipe in C++.
 #include <fmt/format.h>
 
+#include <cmath>
 #include <iostream>
 
 #include "commands.hpp"
@@ -79,10 +80,13 @@ int run_train(const TrainCliOptions& o) {
   hooks.quiet = o.quiet;
   const auto r = train::train(cfg, o.out, o.resume, hooks);
   if (!o.quiet) {
+    const std::string val = std::isfinite(r.last_val_loss)
+                                ? fmt::format("validation loss {:.4f}", r.last_val_loss)
+                                : std::string("no validation loss (no val data or no epoch ended)");
     std::cout << fmt::format(
-        "trained {} steps ({} epochs) in {:.1f} s; last loss {:.4f}, validation loss {:.4f}\n"
+        "trained {} steps ({} epochs) in {:.1f} s; last loss {:.4f}, {}\n"
         "model (EMA weights): {}\n",
-        r.steps, r.epochs_completed, r.seconds, r.last_loss, r.last_val_loss, r.model.string());
+        r.steps, r.epochs_completed, r.seconds, r.last_loss, val, r.model.string());
   }
   return kOk;
 }

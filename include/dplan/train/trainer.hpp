@@ -7,6 +7,7 @@
 //   // runs/cpu: config.json, metrics.jsonl, checkpoints/state.pt, model.dpt (EMA weights)
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 #include <filesystem>
 #include <functional>
@@ -20,7 +21,7 @@ struct TrainResult {
   std::int64_t steps = 0;
   int epochs_completed = 0;
   double last_loss = 0.0;
-  double last_val_loss = 0.0;
+  double last_val_loss = std::nan("");  ///< NaN: no validation ran (no val data, or no epoch ended)
   double samples_per_second = 0.0;
   double seconds = 0.0;
   std::filesystem::path model;  ///< RUN/model.dpt
