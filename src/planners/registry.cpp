@@ -29,6 +29,16 @@ std::vector<std::string> planner_names() {
   return names;
 }
 
+std::string planner_checkpoint(const std::string& name, const PlannerOptions& options) {
+#ifdef DPLAN_HAVE_DIFFUSION
+  if (name.rfind("diffusion", 0) == 0)
+    return options.checkpoint.empty() ? default_checkpoint() : options.checkpoint;
+#endif
+  (void)name;
+  (void)options;
+  return "";
+}
+
 std::unique_ptr<sim::Planner> make_planner(const std::string& name, const PlannerOptions& options) {
   if (name == "log-replay") return std::make_unique<LogReplayPlanner>();
   if (name == "constant-velocity") return std::make_unique<ConstantVelocityPlanner>();

@@ -280,6 +280,9 @@ RunResult run(const RunSpec& spec) {
   if (spec.planner.rfind("diffusion", 0) == 0) {
     summary["sampler"] = {{"temperature", po.temperature}, {"solver_steps", po.solver_steps}};
   }
+  // Which weights planned: the run names its model even when it fell back to the shipped one.
+  if (const std::string ck = planners::planner_checkpoint(spec.planner, po); !ck.empty())
+    summary["checkpoint"] = ck;
   summary["mode"] = to_string(spec.sim.mode);
   summary["store"] = spec.store;
   score_fields(summary, scores);
@@ -333,7 +336,8 @@ json merge(const std::vector<fs::path>& shards, const fs::path& out) {
   }
   const json& first = parts.front().summary;
   for (const Shard& s : parts) {
-    for (const char* key : {"planner", "mode", "guidance", "sampler", "use_speed_limits"}) {
+    for (const char* key :
+         {"planner", "mode", "guidance", "sampler", "use_speed_limits", "checkpoint"}) {
       if (s.summary.value(key, json()) != first.value(key, json()))
         throw DataError((s.dir / "summary.json").string(), key,
                         "differs from " + (parts.front().dir / "summary.json").string());

@@ -33,4 +33,8 @@ struct PlannerOptions {
 std::unique_ptr<sim::Planner> make_planner(const std::string& name, const PlannerOptions& options);
 std::vector<std::string> planner_names();
 
+/// The weights a learned planner of this name plans with under these options: the
+/// checkpoint option, or the shipped model it falls back to; "" for planners without weights.
+std::string planner_checkpoint(const std::string& name, const PlannerOptions& options);
+
 }  // namespace dplan::planners
