@@ -4,7 +4,10 @@
 #include <ATen/Parallel.h>
 #include <torch/torch.h>
 
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#define DPLAN_X86_KERNELS 1
 #include <immintrin.h>
+#endif
 
 #include <algorithm>
 #include <atomic>
@@ -58,14 +61,23 @@ inline std::uint32_t hash32(std::uint64_t seed, std::uint64_t i) {
   }
 
 DPLAN_DROPOUT_KERNELS(generic, )
+#ifdef DPLAN_X86_KERNELS
 DPLAN_DROPOUT_KERNELS(avx512, __attribute__((target("avx512f,avx512dq,avx512bw,avx512vl"))))
+#else
+// Other CPUs: the generic loops under the same names (has_avx512() is false there anyway).
+DPLAN_DROPOUT_KERNELS(avx512, )
+#endif
 #undef DPLAN_DROPOUT_KERNELS
 
 bool has_avx512() {
+#ifdef DPLAN_X86_KERNELS
   static const bool yes = __builtin_cpu_supports("avx512f") &&
                           __builtin_cpu_supports("avx512dq") &&
                           __builtin_cpu_supports("avx512bw");
   return yes;
+#else
+  return false;
+#endif
 }
 
 template <typename F>
@@ -138,6 +150,7 @@ class DropoutFunction : public torch::autograd::Function<DropoutFunction> {
   }
 };
 
+#ifdef DPLAN_X86_KERNELS
 // ---- small batched GEMM ------------------------------------------------------------------------
 
 // C [M, N] (row stride c_rs) = alpha * sum_k A(i, k) B[k, :], A(i, k) = a[i * a_rs + k * a_cs],
@@ -190,6 +203,13 @@ __attribute__((target("avx512f"))) void gemm_rows(std::int64_t m, std::int64_t n
     }
   }
 }
+
+#else
+void gemm_rows(std::int64_t, std::int64_t, std::int64_t, const float*, std::int64_t, std::int64_t,
+               const float*, std::int64_t, float*, std::int64_t, float) {
+  TORCH_CHECK(false, "small_bmm: needs an x86-64 CPU with AVX-512");
+}
+#endif
 
 // out[t] = alpha * op_a(a[t]) @ op_b(b[t]) for contiguous 3-D a, b; op_a(a) = a^T when
 // trans_a, op_b(b) = b^T when trans_b (transposed into a scratch panel per entry).
