@@ -133,6 +133,7 @@ std::map<std::string, Acc> time_scopes(const std::function<void()>& body) {
 
 std::vector<ProfileRow> table(const std::map<std::string, Acc>& m, int steps, std::size_t limit) {
   std::vector<ProfileRow> rows;
+  rows.reserve(m.size());
   for (const auto& [name, a] : m)
     rows.push_back({name, a.us * 1e-3 / steps, static_cast<double>(a.calls) / steps});
   std::sort(rows.begin(), rows.end(),
@@ -300,6 +301,7 @@ TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions&
   r.steps = options.steps;
   {
     std::vector<double> v;
+    v.reserve(times.size());
     for (const auto& st : times) v.push_back(st.step);
     r.median_step_ms = quantile(v, 0.5);
     r.p90_step_ms = quantile(v, 0.9);
@@ -310,6 +312,7 @@ TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions&
   r.backward_ms = median_of(&StepTimes::backward);
   {
     std::vector<double> v;
+    v.reserve(times.size());
     for (const auto& st : times) v.push_back(st.clip + st.adamw + st.ema);
     r.optimizer_ms = quantile(v, 0.5);
   }

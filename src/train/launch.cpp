@@ -86,6 +86,7 @@ int launch_local_ranks(const LaunchSpec& spec) {
   argv_store.push_back(spec.executable);
   argv_store.insert(argv_store.end(), spec.args.begin(), spec.args.end());
   std::vector<char*> argv;
+  argv.reserve(argv_store.size() + 1);
   for (auto& a : argv_store) argv.push_back(a.data());
   argv.push_back(nullptr);
 

@@ -40,6 +40,7 @@ inline std::uint32_t hash32(std::uint64_t seed, std::uint64_t i) {
 }
 
 // The same loops in two builds, the AVX-512 one taken when the CPU has it (they vectorise).
+// NOLINTBEGIN(bugprone-macro-parentheses): `attr` is an attribute, which takes no parentheses.
 #define DPLAN_DROPOUT_KERNELS(suffix, attr)                                                      \
   attr void dropout_forward_##suffix(const float* x, float* y, std::uint8_t* m,                \
                                      std::int64_t begin, std::int64_t end, std::uint64_t seed, \
@@ -68,6 +69,7 @@ DPLAN_DROPOUT_KERNELS(avx512, __attribute__((target("avx512f,avx512dq,avx512bw,a
 DPLAN_DROPOUT_KERNELS(avx512, )
 #endif
 #undef DPLAN_DROPOUT_KERNELS
+// NOLINTEND(bugprone-macro-parentheses)
 
 bool has_avx512() {
 #ifdef DPLAN_X86_KERNELS
@@ -156,6 +158,8 @@ class DropoutFunction : public torch::autograd::Function<DropoutFunction> {
 // C [M, N] (row stride c_rs) = alpha * sum_k A(i, k) B[k, :], A(i, k) = a[i * a_rs + k * a_cs],
 // B rows contiguous (row stride b_rs). Columns in panels of up to 128 (8 registers), rows
 // one at a time: the panel's accumulators stay in registers over k.
+constexpr std::ptrdiff_t kLanes = 16;  // floats per AVX-512 register
+
 template <int NB>
 __attribute__((target("avx512f"))) void gemm_panel(std::int64_t m, std::int64_t k, const float* a,
                                                    std::int64_t a_rs, std::int64_t a_cs,
@@ -169,13 +173,15 @@ __attribute__((target("avx512f"))) void gemm_panel(std::int64_t m, std::int64_t 
     for (std::int64_t p = 0; p < k; ++p) {
       const __m512 av = _mm512_set1_ps(ai[p * a_cs]);
       const float* bp = b + p * b_rs;
-      for (int j = 0; j + 1 < NB; ++j) acc[j] = _mm512_fmadd_ps(av, _mm512_loadu_ps(bp + 16 * j), acc[j]);
-      acc[NB - 1] = _mm512_fmadd_ps(av, _mm512_maskz_loadu_ps(tail, bp + 16 * (NB - 1)), acc[NB - 1]);
+      for (int j = 0; j + 1 < NB; ++j)
+        acc[j] = _mm512_fmadd_ps(av, _mm512_loadu_ps(bp + kLanes * j), acc[j]);
+      acc[NB - 1] =
+          _mm512_fmadd_ps(av, _mm512_maskz_loadu_ps(tail, bp + kLanes * (NB - 1)), acc[NB - 1]);
     }
     const __m512 al = _mm512_set1_ps(alpha);
     float* ci = c + i * c_rs;
-    for (int j = 0; j + 1 < NB; ++j) _mm512_storeu_ps(ci + 16 * j, _mm512_mul_ps(al, acc[j]));
-    _mm512_mask_storeu_ps(ci + 16 * (NB - 1), tail, _mm512_mul_ps(al, acc[NB - 1]));
+    for (int j = 0; j + 1 < NB; ++j) _mm512_storeu_ps(ci + kLanes * j, _mm512_mul_ps(al, acc[j]));
+    _mm512_mask_storeu_ps(ci + kLanes * (NB - 1), tail, _mm512_mul_ps(al, acc[NB - 1]));
   }
 }
 
@@ -187,7 +193,7 @@ __attribute__((target("avx512f"))) void gemm_rows(std::int64_t m, std::int64_t n
   for (std::int64_t j0 = 0; j0 < n; j0 += 128) {
     const std::int64_t w = std::min<std::int64_t>(128, n - j0);
     const int nb = static_cast<int>((w + 15) / 16);
-    const int rem = static_cast<int>(w - 16 * (nb - 1));
+    const int rem = static_cast<int>(w - kLanes * (nb - 1));
     const auto tail = static_cast<__mmask16>(rem == 16 ? 0xFFFF : (1U << rem) - 1U);
     const float* bj = b + j0;
     float* cj = c + j0;
@@ -222,9 +228,9 @@ torch::Tensor batched_gemm(const torch::Tensor& a, bool trans_a, const torch::Te
   TORCH_CHECK((trans_b ? b.size(2) : b.size(1)) == k && b.size(0) == bt, "small_bmm: shapes ",
               a.sizes(), " and ", b.sizes(), " do not multiply");
   auto out = torch::empty({bt, m, n}, a.options());
-  const float* pa = a.data_ptr<float>();
-  const float* pb = b.data_ptr<float>();
-  float* pc = out.data_ptr<float>();
+  const auto* pa = a.data_ptr<float>();
+  const auto* pb = b.data_ptr<float>();
+  auto* pc = out.data_ptr<float>();
   const std::int64_t a_rs = trans_a ? 1 : a.size(2), a_cs = trans_a ? a.size(2) : 1;
   const std::int64_t sa = a.size(1) * a.size(2), sb = b.size(1) * b.size(2), sc = m * n;
   const auto al = static_cast<float>(alpha);
