@@ -8,9 +8,9 @@
 #include <sstream>
 
 #include "commands.hpp"
-#include "training_env.hpp"
 #include "dplan/aggregate/rounds.hpp"
 #include "dplan/core/error.hpp"
+#include "training_env.hpp"
 
 namespace dplan::cli {
 

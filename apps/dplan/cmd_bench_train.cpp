@@ -6,9 +6,9 @@
 #include <nlohmann/json.hpp>
 
 #include "commands.hpp"
-#include "training_env.hpp"
 #include "dplan/train/bench.hpp"
 #include "dplan/train/config.hpp"
+#include "training_env.hpp"
 
 namespace dplan::cli {
 
@@ -23,17 +23,16 @@ struct BenchTrainOptions {
 
 nlohmann::json rows_json(const std::vector<train::ProfileRow>& rows) {
   nlohmann::json a = nlohmann::json::array();
-  for (const auto& row : rows) a.push_back({{"name", row.name}, {"ms", row.ms}, {"calls", row.calls}});
+  for (const auto& row : rows)
+    a.push_back({{"name", row.name}, {"ms", row.ms}, {"calls", row.calls}});
   return a;
 }
 
 nlohmann::json profile_json(const train::TrainProfile& p) {
-  return {{"profiled_step_ms", p.profiled_step_ms},
-          {"phases", rows_json(p.phases)},
-          {"scopes", rows_json(p.scopes)},
-          {"forward_ops", rows_json(p.forward_ops)},
-          {"scope_ops", rows_json(p.scope_ops)},
-          {"backward_nodes", rows_json(p.backward_nodes)}};
+  return {
+      {"profiled_step_ms", p.profiled_step_ms}, {"phases", rows_json(p.phases)},
+      {"scopes", rows_json(p.scopes)},          {"forward_ops", rows_json(p.forward_ops)},
+      {"scope_ops", rows_json(p.scope_ops)},    {"backward_nodes", rows_json(p.backward_nodes)}};
 }
 
 // Markdown tables, ready for docs/training.md.
@@ -41,7 +40,8 @@ std::string profile_markdown(const train::TrainBenchResult& r) {
   const train::TrainProfile& p = r.profile;
   std::string s;
   auto table = [&](const char* title, const std::vector<train::ProfileRow>& rows, double of) {
-    s += fmt::format("\n{}\n\n| | ms per step | share | calls per step |\n|---|---|---|---|\n", title);
+    s += fmt::format("\n{}\n\n| | ms per step | share | calls per step |\n|---|---|---|---|\n",
+                     title);
     for (const auto& row : rows)
       s += fmt::format("| {} | {:.1f} | {:.0f}% | {:g} |\n", row.name, row.ms, 100.0 * row.ms / of,
                        row.calls);
@@ -91,14 +91,16 @@ int run_bench_train(const BenchTrainOptions& o) {
     return kOk;
   }
   std::cout << fmt::format(
-      "train step, config {} (model {}, {} parameters), batch {}, {} rank(s) x {} thread(s), median of {} steps:\n"
+      "train step, config {} (model {}, {} parameters), batch {}, {} rank(s) x {} thread(s), "
+      "median of {} steps:\n"
       "  {:.1f} ms per step (p90 {:.1f}): {:.1f} samples/s\n"
       "  data {:.1f} ms, forward {:.1f} ms, backward {:.1f} ms, clip+AdamW+EMA {:.1f} ms\n"
-      "  {:.2f} GFLOP per step; GEMM {:.1f} GFLOP/s now: floor {:.1f} ms, ceiling {:.1f} samples/s; "
+      "  {:.2f} GFLOP per step; GEMM {:.1f} GFLOP/s now: floor {:.1f} ms, ceiling {:.1f} "
+      "samples/s; "
       "{:.0f}% of the ceiling\n",
-      r.config, r.model, r.parameters, r.batch_size, r.ranks, r.threads, r.steps, r.median_step_ms, r.p90_step_ms,
-      r.samples_per_s, r.data_ms, r.forward_ms, r.backward_ms, r.optimizer_ms, r.step_flops * 1e-9, r.gemm_gflops,
-      r.floor_ms, r.ceiling_samples_per_s, 100.0 * ratio);
+      r.config, r.model, r.parameters, r.batch_size, r.ranks, r.threads, r.steps, r.median_step_ms,
+      r.p90_step_ms, r.samples_per_s, r.data_ms, r.forward_ms, r.backward_ms, r.optimizer_ms,
+      r.step_flops * 1e-9, r.gemm_gflops, r.floor_ms, r.ceiling_samples_per_s, 100.0 * ratio);
   if (o.bench.profile) std::cout << profile_markdown(r);
   return kOk;
 }
@@ -112,12 +114,14 @@ void register_bench_train(CLI::App& app, Action& action) {
   }
   auto opt = std::make_shared<BenchTrainOptions>();
   auto* cmd = bench->add_subcommand(
-      "train", "Training-step throughput (augmentation, forward, backward, AdamW, EMA) vs the GEMM ceiling");
+      "train",
+      "Training-step throughput (augmentation, forward, backward, AdamW, EMA) vs the GEMM ceiling");
   cmd->add_option("--config", opt->config, "Training config (paper, cpu, tiny)")
       ->check(CLI::IsMember(train::TrainConfig::names()))
       ->capture_default_str();
   cmd->add_option("--batch-size", opt->bench.batch_size, "Batch size (default: the config's)");
-  cmd->add_option("--threads", opt->bench.threads, "Intra-op and BLAS threads")->check(CLI::PositiveNumber);
+  cmd->add_option("--threads", opt->bench.threads, "Intra-op and BLAS threads")
+      ->check(CLI::PositiveNumber);
   cmd->add_option("--steps", opt->bench.steps, "Timed steps")->check(CLI::PositiveNumber);
   cmd->add_option("--warmup", opt->bench.warmup, "Untimed steps first");
   cmd->add_flag("--json", opt->json, "Print one JSON object");
@@ -127,7 +131,8 @@ void register_bench_train(CLI::App& app, Action& action) {
       ->check(CLI::PositiveNumber);
   cmd->add_flag("--profile", opt->bench.profile,
                 "Also profile steps: phases, modules, operators and autograd functions");
-  cmd->add_option("--profile-steps", opt->bench.profile_steps, "Steps profiled after the timed ones")
+  cmd->add_option("--profile-steps", opt->bench.profile_steps,
+                  "Steps profiled after the timed ones")
       ->check(CLI::PositiveNumber);
   cmd->callback([opt, &action] { action = [opt] { return run_bench_train(*opt); }; });
 }

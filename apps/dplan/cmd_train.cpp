@@ -6,8 +6,8 @@
 #include <iostream>
 
 #include "commands.hpp"
-#include "training_env.hpp"
 #include "dplan/train/trainer.hpp"
+#include "training_env.hpp"
 
 namespace dplan::cli {
 

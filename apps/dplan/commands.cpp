@@ -1,8 +1,8 @@
+#include "commands.hpp"
+
 #include <algorithm>
 #include <utility>
 #include <vector>
-
-#include "commands.hpp"
 
 namespace dplan::cli {
 
@@ -24,15 +24,14 @@ std::vector<std::string>& command_line_store() {
 }
 }  // namespace
 
-void set_command_line(int argc, char** argv) {
-  command_line_store().assign(argv, argv + argc);
-}
+void set_command_line(int argc, char** argv) { command_line_store().assign(argv, argv + argc); }
 
 const std::vector<std::string>& command_line() { return command_line_store(); }
 
 void register_all_commands(CLI::App& app, Action& action) {
   auto r = registry();
-  std::stable_sort(r.begin(), r.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+  std::stable_sort(r.begin(), r.end(),
+                   [](const auto& a, const auto& b) { return a.first < b.first; });
   for (const auto& [order, fn] : r) fn(app, action);
 }
 

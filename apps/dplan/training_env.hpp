@@ -8,13 +8,12 @@
 #include <cstdint>
 #include <cstdlib>
 #include <string>
-
 #include <vector>
 
 #include "commands.hpp"
 #include "dplan/core/error.hpp"
-#include "dplan/train/launch.hpp"
 #include "dplan/model/layers.hpp"
+#include "dplan/train/launch.hpp"
 #include "dplan/train/trainer.hpp"
 
 namespace dplan::cli {

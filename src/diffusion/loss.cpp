@@ -24,12 +24,13 @@ LossTerms diffusion_loss(const X0Model& model, const LossBatch& b, const VpSde& 
   // all_gt = [current | future]; all_gt[:, 1:][neighbor_mask] = 0 with neighbor_mask =
   // [current missing | future missing] per neighbour.
   auto all_gt = torch::cat({b.current_states.unsqueeze(2), b.future}, 2);  // [B, P, T+1, 4]
-  auto neighbor_mask = torch::cat(
-      {b.neighbor_current_mask.to(torch::kBool).unsqueeze(-1), b.neighbor_future_mask.to(torch::kBool)},
-      -1);  // [B, P-1, T+1]
-  auto keep = torch::cat({torch::zeros({batch, 1, steps + 1}, neighbor_mask.options()), neighbor_mask}, 1)
-                  .logical_not()
-                  .unsqueeze(-1);
+  auto neighbor_mask = torch::cat({b.neighbor_current_mask.to(torch::kBool).unsqueeze(-1),
+                                   b.neighbor_future_mask.to(torch::kBool)},
+                                  -1);  // [B, P-1, T+1]
+  auto keep =
+      torch::cat({torch::zeros({batch, 1, steps + 1}, neighbor_mask.options()), neighbor_mask}, 1)
+          .logical_not()
+          .unsqueeze(-1);
   all_gt = all_gt * keep.to(all_gt.dtype());
 
   auto alpha = sde.alpha(b.t).to(all_gt.dtype()).view({batch, 1, 1, 1});

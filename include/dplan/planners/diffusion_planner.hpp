@@ -33,7 +33,7 @@ namespace dplan::planners {
 struct DiffusionPlannerConfig {
   std::string checkpoint;  ///< .dpt or official-key .npz; empty: default_checkpoint()
   std::string device = "cpu";
-  int threads = 1;           ///< intra-op threads while planning, then the caller's again (0: libtorch's)
+  int threads = 1;  ///< intra-op threads while planning, then the caller's again (0: libtorch's)
   std::int64_t samples = 1;  ///< K samples per plan; the driven plan is sample 0
   double temperature = 0.5;  ///< x_T = temperature * N(0, I) (official 0.5)
   std::int64_t solver_steps = 10;

@@ -3,7 +3,8 @@
 // measured in the same run.
 //
 //   TrainBenchResult r = bench_train(TrainConfig::named("cpu"), TrainBenchOptions{});
-//   r.samples_per_s;  r.ceiling_samples_per_s;  // ratio = r.samples_per_s / r.ceiling_samples_per_s
+//   r.samples_per_s;  r.ceiling_samples_per_s;  // ratio = r.samples_per_s /
+//   r.ceiling_samples_per_s
 #pragma once
 
 #include <cstdint>
@@ -15,12 +16,12 @@
 namespace dplan::train {
 
 struct TrainBenchOptions {
-  int threads = 1;          ///< intra-op and BLAS threads
-  int batch_size = 0;       ///< 0: the config's
-  int steps = 8;            ///< timed steps
-  int warmup = 2;           ///< untimed steps first
+  int threads = 1;     ///< intra-op and BLAS threads
+  int batch_size = 0;  ///< 0: the config's
+  int steps = 8;       ///< timed steps
+  int warmup = 2;      ///< untimed steps first
   std::uint64_t seed = 0;
-  bool profile = false;     ///< also profile `profile_steps` steps (TrainBenchResult::profile)
+  bool profile = false;  ///< also profile `profile_steps` steps (TrainBenchResult::profile)
   int profile_steps = 2;
   void validate() const;
 };
@@ -51,24 +52,24 @@ struct TrainBenchResult {
   std::string config;
   std::string model;
   std::int64_t parameters = 0;
-  int batch_size = 0;          ///< global: split over the ranks
-  int threads = 1;             ///< per rank
-  int ranks = 1;               ///< data-parallel ranks (WORLD_SIZE)
-  int rank = 0;                ///< this process's
+  int batch_size = 0;  ///< global: split over the ranks
+  int threads = 1;     ///< per rank
+  int ranks = 1;       ///< data-parallel ranks (WORLD_SIZE)
+  int rank = 0;        ///< this process's
   int steps = 0;
   double median_step_ms = 0.0;
   double p90_step_ms = 0.0;
   double samples_per_s = 0.0;  ///< batch / median step
   double forward_ms = 0.0;     ///< medians of the phases
   double backward_ms = 0.0;
-  double optimizer_ms = 0.0;   ///< clipping + AdamW + EMA
-  double data_ms = 0.0;        ///< augmentation + re-centring + normalisation of the batch
-  double allreduce_ms = 0.0;   ///< the gradients' all-reduce (ranks > 1)
-  double step_flops = 0.0;     ///< matrix-multiply operations of a step (3x the forward's)
-  double gemm_gflops = 0.0;    ///< measured now, `threads` threads, 512^3 float32, summed over ranks
-  double floor_ms = 0.0;       ///< step_flops / gemm rate
+  double optimizer_ms = 0.0;  ///< clipping + AdamW + EMA
+  double data_ms = 0.0;       ///< augmentation + re-centring + normalisation of the batch
+  double allreduce_ms = 0.0;  ///< the gradients' all-reduce (ranks > 1)
+  double step_flops = 0.0;    ///< matrix-multiply operations of a step (3x the forward's)
+  double gemm_gflops = 0.0;   ///< measured now, `threads` threads, 512^3 float32, summed over ranks
+  double floor_ms = 0.0;      ///< step_flops / gemm rate
   double ceiling_samples_per_s = 0.0;
-  TrainProfile profile;        ///< filled when TrainBenchOptions::profile
+  TrainProfile profile;  ///< filled when TrainBenchOptions::profile
 };
 
 TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions& options);

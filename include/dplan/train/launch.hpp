@@ -20,9 +20,9 @@ namespace dplan::train {
 
 struct LaunchSpec {
   int nproc = 1;
-  std::vector<std::string> args;                ///< the command line without argv[0]
-  std::string executable = "/proc/self/exe";    ///< what each rank runs
-  int master_port = 0;                          ///< 0: a free port of the loopback
+  std::vector<std::string> args;              ///< the command line without argv[0]
+  std::string executable = "/proc/self/exe";  ///< what each rank runs
+  int master_port = 0;                        ///< 0: a free port of the loopback
   bool all_stdout = false;
 };
 

@@ -41,24 +41,24 @@ inline std::uint32_t hash32(std::uint64_t seed, std::uint64_t i) {
 
 // The same loops in two builds, the AVX-512 one taken when the CPU has it (they vectorise).
 // NOLINTBEGIN(bugprone-macro-parentheses): `attr` is an attribute, which takes no parentheses.
-#define DPLAN_DROPOUT_KERNELS(suffix, attr)                                                      \
+#define DPLAN_DROPOUT_KERNELS(suffix, attr)                                                    \
   attr void dropout_forward_##suffix(const float* x, float* y, std::uint8_t* m,                \
                                      std::int64_t begin, std::int64_t end, std::uint64_t seed, \
-                                     std::uint32_t threshold, float scale) {                    \
-    for (std::int64_t i = begin; i < end; ++i) {                                                \
-      const bool keep = hash32(seed, static_cast<std::uint64_t>(i)) < threshold;                \
-      m[i] = keep ? 1 : 0;                                                                      \
-      y[i] = keep ? x[i] * scale : 0.0f;                                                        \
-    }                                                                                           \
-  }                                                                                             \
+                                     std::uint32_t threshold, float scale) {                   \
+    for (std::int64_t i = begin; i < end; ++i) {                                               \
+      const bool keep = hash32(seed, static_cast<std::uint64_t>(i)) < threshold;               \
+      m[i] = keep ? 1 : 0;                                                                     \
+      y[i] = keep ? x[i] * scale : 0.0f;                                                       \
+    }                                                                                          \
+  }                                                                                            \
   attr void dropout_mask_##suffix(std::uint8_t* m, std::int64_t begin, std::int64_t end,       \
-                                  std::uint64_t seed, std::uint32_t threshold) {                \
-    for (std::int64_t i = begin; i < end; ++i)                                                  \
-      m[i] = hash32(seed, static_cast<std::uint64_t>(i)) < threshold ? 1 : 0;                   \
-  }                                                                                             \
+                                  std::uint64_t seed, std::uint32_t threshold) {               \
+    for (std::int64_t i = begin; i < end; ++i)                                                 \
+      m[i] = hash32(seed, static_cast<std::uint64_t>(i)) < threshold ? 1 : 0;                  \
+  }                                                                                            \
   attr void masked_scale_##suffix(const float* g, const std::uint8_t* m, float* out,           \
-                                  std::int64_t begin, std::int64_t end, float scale) {          \
-    for (std::int64_t i = begin; i < end; ++i) out[i] = m[i] != 0 ? g[i] * scale : 0.0f;        \
+                                  std::int64_t begin, std::int64_t end, float scale) {         \
+    for (std::int64_t i = begin; i < end; ++i) out[i] = m[i] != 0 ? g[i] * scale : 0.0f;       \
   }
 
 DPLAN_DROPOUT_KERNELS(generic, )
@@ -73,8 +73,7 @@ DPLAN_DROPOUT_KERNELS(avx512, )
 
 bool has_avx512() {
 #ifdef DPLAN_X86_KERNELS
-  static const bool yes = __builtin_cpu_supports("avx512f") &&
-                          __builtin_cpu_supports("avx512dq") &&
+  static const bool yes = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
                           __builtin_cpu_supports("avx512bw");
   return yes;
 #else
@@ -164,8 +163,7 @@ template <int NB>
 __attribute__((target("avx512f"))) void gemm_panel(std::int64_t m, std::int64_t k, const float* a,
                                                    std::int64_t a_rs, std::int64_t a_cs,
                                                    const float* b, std::int64_t b_rs, float* c,
-                                                   std::int64_t c_rs, float alpha,
-                                                   __mmask16 tail) {
+                                                   std::int64_t c_rs, float alpha, __mmask16 tail) {
   for (std::int64_t i = 0; i < m; ++i) {
     __m512 acc[NB];
     for (int j = 0; j < NB; ++j) acc[j] = _mm512_setzero_ps();
@@ -198,14 +196,30 @@ __attribute__((target("avx512f"))) void gemm_rows(std::int64_t m, std::int64_t n
     const float* bj = b + j0;
     float* cj = c + j0;
     switch (nb) {
-      case 1: gemm_panel<1>(m, k, a, a_rs, a_cs, bj, b_rs, cj, c_rs, alpha, tail); break;
-      case 2: gemm_panel<2>(m, k, a, a_rs, a_cs, bj, b_rs, cj, c_rs, alpha, tail); break;
-      case 3: gemm_panel<3>(m, k, a, a_rs, a_cs, bj, b_rs, cj, c_rs, alpha, tail); break;
-      case 4: gemm_panel<4>(m, k, a, a_rs, a_cs, bj, b_rs, cj, c_rs, alpha, tail); break;
-      case 5: gemm_panel<5>(m, k, a, a_rs, a_cs, bj, b_rs, cj, c_rs, alpha, tail); break;
-      case 6: gemm_panel<6>(m, k, a, a_rs, a_cs, bj, b_rs, cj, c_rs, alpha, tail); break;
-      case 7: gemm_panel<7>(m, k, a, a_rs, a_cs, bj, b_rs, cj, c_rs, alpha, tail); break;
-      default: gemm_panel<8>(m, k, a, a_rs, a_cs, bj, b_rs, cj, c_rs, alpha, tail); break;
+      case 1:
+        gemm_panel<1>(m, k, a, a_rs, a_cs, bj, b_rs, cj, c_rs, alpha, tail);
+        break;
+      case 2:
+        gemm_panel<2>(m, k, a, a_rs, a_cs, bj, b_rs, cj, c_rs, alpha, tail);
+        break;
+      case 3:
+        gemm_panel<3>(m, k, a, a_rs, a_cs, bj, b_rs, cj, c_rs, alpha, tail);
+        break;
+      case 4:
+        gemm_panel<4>(m, k, a, a_rs, a_cs, bj, b_rs, cj, c_rs, alpha, tail);
+        break;
+      case 5:
+        gemm_panel<5>(m, k, a, a_rs, a_cs, bj, b_rs, cj, c_rs, alpha, tail);
+        break;
+      case 6:
+        gemm_panel<6>(m, k, a, a_rs, a_cs, bj, b_rs, cj, c_rs, alpha, tail);
+        break;
+      case 7:
+        gemm_panel<7>(m, k, a, a_rs, a_cs, bj, b_rs, cj, c_rs, alpha, tail);
+        break;
+      default:
+        gemm_panel<8>(m, k, a, a_rs, a_cs, bj, b_rs, cj, c_rs, alpha, tail);
+        break;
     }
   }
 }
@@ -310,7 +324,8 @@ std::uint64_t draw_seed(const c10::optional<at::Generator>& generator) {
       generator.has_value() ? *generator : at::detail::getDefaultCPUGenerator();
   auto* impl = at::check_generator<at::CPUGeneratorImpl>(g);
   std::lock_guard<std::mutex> lock(impl->mutex_);
-  return impl->random64() ^ (dropout_salt().load(std::memory_order_relaxed) * 0x9E3779B97F4A7C15ULL);
+  return impl->random64() ^
+         (dropout_salt().load(std::memory_order_relaxed) * 0x9E3779B97F4A7C15ULL);
 }
 
 std::uint32_t dropout_threshold(double keep) {
