@@ -24,7 +24,6 @@ function(dplan_library name)
   cmake_parse_arguments(ARG "" "" "SOURCES;PUBLIC_DEPS;PRIVATE_DEPS" ${ARGN})
   add_library(${name} ${ARG_SOURCES})
   string(REGEX REPLACE "^dplan_" "" short ${name})
-  add_library(dplan::${name} ALIAS ${name})
   add_library(dplan::${short} ALIAS ${name})
   set_target_properties(${name} PROPERTIES EXPORT_NAME ${short})
   target_include_directories(${name} PUBLIC

@@ -189,17 +189,12 @@ torch::Tensor MultiheadAttentionImpl::attend_heads(const torch::Tensor& q, const
   torch::Tensor scores, out;
   // With autograd (training, guidance) on AVX-512: one batched kernel call per product instead
   // of one ATen mm per (sample, head) (model/detail/fused_ops.hpp).
-  const bool small = !shared && at::GradMode::is_enabled() && detail::small_bmm_supported(q);
-  if (small) {
-    const auto bh = batch * heads;
-    scores = detail::small_bmm(q.reshape({bh, len, hd}), k.reshape({bh, nk, hd}), true, 1.0 / scale)
-                 .view({batch, heads, len, nk});
-    if (key_padding_mask.defined()) {
-      scores = scores.masked_fill(key_padding_mask.reshape({batch, 1, 1, nk}),
-                                  -std::numeric_limits<float>::infinity());
-    }
-  } else if (!shared) {
-    scores = torch::matmul(q / scale, k.transpose(-2, -1));  // [B, h, L, N]
+  const bool small = at::GradMode::is_enabled() && detail::small_bmm_supported(q);
+  if (!shared) {
+    scores = small ? detail::small_bmm(q.reshape({batch * heads, len, hd}),
+                                       k.reshape({batch * heads, nk, hd}), true, 1.0 / scale)
+                         .view({batch, heads, len, nk})
+                   : torch::matmul(q / scale, k.transpose(-2, -1));  // [B, h, L, N]
     if (key_padding_mask.defined()) {
       scores = scores.masked_fill(key_padding_mask.reshape({batch, 1, 1, nk}),
                                   -std::numeric_limits<float>::infinity());
@@ -214,14 +209,13 @@ torch::Tensor MultiheadAttentionImpl::attend_heads(const torch::Tensor& q, const
     }
   }
   auto attn = dropout(torch::softmax(scores, -1), attn_dropout, is_training());
-  if (small) {
-    out = detail::small_bmm(attn.reshape({batch * heads, len, nk}), v.reshape({batch * heads, nk, hd}),
-                            false, 1.0)
-              .view({batch, heads, len, hd})
+  if (!shared) {
+    out = (small ? detail::small_bmm(attn.reshape({batch * heads, len, nk}),
+                                     v.reshape({batch * heads, nk, hd}), false, 1.0)
+                       .view({batch, heads, len, hd})
+                 : torch::matmul(attn, v))
               .permute({0, 2, 1, 3})
               .reshape({batch * len, dim});
-  } else if (!shared) {
-    out = torch::matmul(attn, v).permute({0, 2, 1, 3}).reshape({batch * len, dim});
   } else {
     out = torch::matmul(attn, v[0])
               .view({heads, batch, len, hd})

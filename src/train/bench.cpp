@@ -168,17 +168,16 @@ void summarise_ops(const torch::autograd::profiler::thread_event_lists& lists, i
         const Open o = *it;
         stack.erase(std::next(it).base(), stack.end());
         if (o.scope) continue;
-        const bool outermost = std::none_of(stack.begin(), stack.end(),
-                                            [](const Open& s) { return !s.scope; });
-        const bool in_backward = std::any_of(stack.begin(), stack.end(), [](const Open& s) {
-          return s.name == "dplan/backward";
-        });
+        const bool outermost =
+            std::none_of(stack.begin(), stack.end(), [](const Open& s) { return !s.scope; });
+        const bool in_backward = std::any_of(
+            stack.begin(), stack.end(), [](const Open& s) { return s.name == "dplan/backward"; });
         if (!outermost || in_backward) continue;
         const double us = o.e->cpuElapsedUs(e);
         ops[o.name].us += us;
         ++ops[o.name].calls;
-        const auto scope = std::find_if(stack.rbegin(), stack.rend(),
-                                        [](const Open& s) { return s.scope; });
+        const auto scope =
+            std::find_if(stack.rbegin(), stack.rend(), [](const Open& s) { return s.scope; });
         if (scope != stack.rend()) {
           auto& a = scope_ops[scope->name + " " + o.name];
           a.us += us;
@@ -200,8 +199,6 @@ void TrainBenchOptions::validate() const {
   if (warmup < 0) throw ConfigError("bench train", "warmup", "must be >= 0");
   if (profile_steps < 1) throw ConfigError("bench train", "profile_steps", "must be >= 1");
 }
-
-double measure_gemm_gflops(int reps) { return model::blas_gemm_rate(512, reps).wall_gflops; }
 
 TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions& options) {
   config.validate();
@@ -284,11 +281,15 @@ TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions&
     const StepTimes st = one_step(it);
     if (it >= options.warmup) times.push_back(st);
   }
-  auto median_of = [&](double StepTimes::*field) {
+  // One phase (or a sum of phases) over the timed steps.
+  auto column = [&](const std::function<double(const StepTimes&)>& of) {
     std::vector<double> v;
     v.reserve(times.size());
-    for (const auto& st : times) v.push_back(st.*field);
-    return quantile(v, 0.5);
+    for (const auto& st : times) v.push_back(of(st));
+    return v;
+  };
+  auto median_of = [&](double StepTimes::*field) {
+    return quantile(column([field](const StepTimes& st) { return st.*field; }), 0.5);
   };
   TrainBenchResult r;
   r.config = config.name;
@@ -299,23 +300,15 @@ TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions&
   r.rank = dist.rank();
   r.threads = options.threads;
   r.steps = options.steps;
-  {
-    std::vector<double> v;
-    v.reserve(times.size());
-    for (const auto& st : times) v.push_back(st.step);
-    r.median_step_ms = quantile(v, 0.5);
-    r.p90_step_ms = quantile(v, 0.9);
-  }
+  const std::vector<double> step_ms = column([](const StepTimes& st) { return st.step; });
+  r.median_step_ms = quantile(step_ms, 0.5);
+  r.p90_step_ms = quantile(step_ms, 0.9);
   r.samples_per_s = static_cast<double>(global_b) / (r.median_step_ms * 1e-3);
   r.allreduce_ms = median_of(&StepTimes::allreduce);
   r.forward_ms = median_of(&StepTimes::forward);
   r.backward_ms = median_of(&StepTimes::backward);
-  {
-    std::vector<double> v;
-    v.reserve(times.size());
-    for (const auto& st : times) v.push_back(st.clip + st.adamw + st.ema);
-    r.optimizer_ms = quantile(v, 0.5);
-  }
+  r.optimizer_ms =
+      quantile(column([](const StepTimes& st) { return st.clip + st.adamw + st.ema; }), 0.5);
   r.data_ms = median_of(&StepTimes::data);
   // Training computes every slot, padded or not (no skipping): one encoder pass and one DiT
   // evaluation per sample; the backward pass costs about twice the forward.
@@ -329,7 +322,7 @@ TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions&
   // Every rank measures its core's GEMM rate at once (they share the memory system); the
   // ceiling is their sum.
   if (dist.distributed()) dist.barrier();
-  r.gemm_gflops = measure_gemm_gflops();
+  r.gemm_gflops = model::blas_gemm_rate().wall_gflops;
   if (dist.distributed()) r.gemm_gflops = dist.average(r.gemm_gflops) * dist.world_size();
   r.floor_ms = r.step_flops / (r.gemm_gflops * 1e9) * 1e3;
   r.ceiling_samples_per_s = static_cast<double>(global_b) / (r.floor_ms * 1e-3);

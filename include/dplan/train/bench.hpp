@@ -66,15 +66,12 @@ struct TrainBenchResult {
   double data_ms = 0.0;       ///< augmentation + re-centring + normalisation of the batch
   double allreduce_ms = 0.0;  ///< the gradients' all-reduce (ranks > 1)
   double step_flops = 0.0;    ///< matrix-multiply operations of a step (3x the forward's)
-  double gemm_gflops = 0.0;   ///< measured now, `threads` threads, 512^3 float32, summed over ranks
+  double gemm_gflops = 0.0;   ///< model::blas_gemm_rate now, `threads` threads, summed over ranks
   double floor_ms = 0.0;      ///< step_flops / gemm rate
   double ceiling_samples_per_s = 0.0;
   TrainProfile profile;  ///< filled when TrainBenchOptions::profile
 };
 
 TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions& options);
-
-/// float32 GEMM rate of ATen's BLAS at the current thread count (512^3, median of `reps`).
-double measure_gemm_gflops(int reps = 15);
 
 }  // namespace dplan::train

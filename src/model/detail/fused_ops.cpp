@@ -14,6 +14,8 @@
 #include <cmath>
 #include <mutex>
 
+#include "dplan/core/hash.hpp"
+
 namespace dplan::model::detail {
 
 namespace {
@@ -31,12 +33,9 @@ std::atomic<std::uint64_t>& dropout_salt() {
 // Elements per parallel chunk (the mask depends on the element index only).
 constexpr std::int64_t kGrain = 1 << 15;
 
-// 32 bits of SplitMix64's finaliser of (seed, element index).
+// 32 bits of SplitMix64's output number i of a stream seeded with `seed`.
 inline std::uint32_t hash32(std::uint64_t seed, std::uint64_t i) {
-  std::uint64_t z = seed + (i + 1) * 0x9E3779B97F4A7C15ULL;
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-  return static_cast<std::uint32_t>((z ^ (z >> 31)) >> 32);
+  return static_cast<std::uint32_t>(mix64(seed + i * 0x9E3779B97F4A7C15ULL) >> 32);
 }
 
 // The same loops in two builds, the AVX-512 one taken when the CPU has it (they vectorise).

@@ -2,7 +2,6 @@
 
 #include <c10/core/Allocator.h>
 #include <c10/core/CPUAllocator.h>
-
 #include <unistd.h>
 
 #include <atomic>
@@ -11,9 +10,10 @@
 #include <cstring>
 #include <mutex>
 #include <new>
-#include <string>
 #include <unordered_map>
 #include <vector>
+
+#include "dplan/train/trainer.hpp"
 
 namespace dplan::train {
 
@@ -34,7 +34,7 @@ struct Pool {
   std::mutex mu;
   std::unordered_map<std::size_t, std::vector<void*>> free;  // by class
   std::unordered_map<void*, std::size_t> live;               // pointer -> class
-  std::size_t cached = 0, live_bytes = 0, cap = 0;
+  std::size_t cached = 0, cap = 0;
 };
 
 Pool& pool() {
@@ -46,13 +46,12 @@ void release(void* ptr) {
   Pool& p = pool();
   std::lock_guard<std::mutex> lock(p.mu);
   const auto it = p.live.find(ptr);
-  if (it == p.live.end()) {
+  if (it == p.live.end()) {  // a small buffer, freed through raw_deleter()
     std::free(ptr);
     return;
   }
   const std::size_t cls = it->second;
   p.live.erase(it);
-  p.live_bytes -= cls;
   if (p.cached + cls > p.cap) {
     std::free(ptr);
     return;
@@ -71,7 +70,6 @@ void* acquire(std::size_t cls) {
       it->second.pop_back();
       p.cached -= cls;
       p.live.emplace(ptr, cls);
-      p.live_bytes += cls;
       return ptr;
     }
   }
@@ -89,7 +87,6 @@ void* acquire(std::size_t cls) {
   }
   std::lock_guard<std::mutex> lock(p.mu);
   p.live.emplace(ptr, cls);
-  p.live_bytes += cls;
   return ptr;
 }
 
@@ -145,8 +142,10 @@ void install_caching_cpu_allocator() {
     // Default cap: half the physical memory (the paper config at batch 128 holds 10 GiB).
     std::int64_t cap_mb = cap_setting().load();
     if (cap_mb < 0) {
-      cap_mb = static_cast<std::int64_t>(static_cast<std::size_t>(::sysconf(_SC_PHYS_PAGES)) *
-                                         static_cast<std::size_t>(::sysconf(_SC_PAGESIZE)) / 2 >> 20);
+      cap_mb =
+          static_cast<std::int64_t>(static_cast<std::size_t>(::sysconf(_SC_PHYS_PAGES)) *
+                                        static_cast<std::size_t>(::sysconf(_SC_PAGESIZE)) / 2 >>
+                                    20);
       if (cap_mb <= 0) cap_mb = 8192;
     }
     if (cap_mb == 0) return;
@@ -154,12 +153,6 @@ void install_caching_cpu_allocator() {
     static CachingCpuAllocator allocator;
     c10::SetCPUAllocator(&allocator, /*priority=*/1);
   });
-}
-
-CacheStats caching_cpu_allocator_stats() {
-  Pool& p = pool();
-  std::lock_guard<std::mutex> lock(p.mu);
-  return {p.cached, p.live_bytes};
 }
 
 }  // namespace detail

@@ -12,20 +12,9 @@
 // installation keep their allocator.
 #pragma once
 
-#include <cstddef>
-
-#include "dplan/train/trainer.hpp"
-
 namespace dplan::train::detail {
 
 /// Makes the caching allocator ATen's CPU allocator (idempotent; a cap of 0: no-op).
 void install_caching_cpu_allocator();
-
-/// Bytes currently held in the cache (free, reusable) and handed out through it.
-struct CacheStats {
-  std::size_t cached_bytes = 0;
-  std::size_t live_bytes = 0;
-};
-CacheStats caching_cpu_allocator_stats();
 
 }  // namespace dplan::train::detail
