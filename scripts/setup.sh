@@ -14,6 +14,7 @@ PACKAGES=(
   libprotobuf-dev protobuf-compiler zlib1g-dev libzstd-dev libssl-dev libzip-dev zipcmp zipmerge ziptool libgloo-dev
   libcairo2-dev libgif-dev chromium   # viz; chromium: the report's browser test (ffmpeg, optional: MP4)
   clang clang-format clang-tidy libclang-rt-14-dev
+  pybind11-dev python3-dev python3-pytest   # the Python module (docs/python.md) and its tests
 )
 
 SUDO=""

@@ -32,3 +32,5 @@ foreach(fragment unit/metrics/metrics.cmake unit/sim/sim.cmake unit/planners/pla
 endforeach()
 # command line
 include(integration/cli.cmake)
+# the Python module
+include(python/python.cmake)

@@ -1,8 +1,8 @@
 # The Diffusion Planner as a closed-loop planner (needs the model and feature modules).
 if(TARGET dplan_model AND TARGET dplan_features)
   dplan_library(dplan_diffusion_planner
-    SOURCES diffusion_planner.cpp
-    PUBLIC_DEPS dplan_sim dplan_features
+    SOURCES diffusion_planner.cpp plan_json.cpp
+    PUBLIC_DEPS dplan_sim dplan_features nlohmann_json::nlohmann_json
     PRIVATE_DEPS dplan_model dplan_metrics torch)
   target_precompile_headers(dplan_diffusion_planner PRIVATE <torch/torch.h>)
   target_compile_definitions(dplan_diffusion_planner PRIVATE
