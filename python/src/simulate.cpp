@@ -10,6 +10,7 @@
 #include <cmath>
 #include <map>
 #include <mutex>
+#include <optional>
 
 #include "bindings.hpp"
 #include "dplan/core/atomic_file.hpp"
@@ -66,8 +67,23 @@ py::dict ego_dict(const sim::PlannerInput& in) {
 // released here without the GIL, which the worker threads do not hold).
 class PythonPlanner final : public sim::Planner {
  public:
-  PythonPlanner(py::handle fn, std::string name, std::shared_ptr<Cancel> cancel)
-      : fn_(fn), name_(std::move(name)), cancel_(std::move(cancel)) {}
+  PythonPlanner(py::handle fn, std::string name, std::shared_ptr<Cancel> cancel,
+                bool with_features)
+      : fn_(fn), name_(std::move(name)), cancel_(std::move(cancel)), with_features_(with_features) {
+    // One Python thread state for this worker thread while the planner lives (the runner makes,
+    // uses and destroys a planner on one thread): each step's GIL acquire then reuses it
+    // instead of creating and deleting a thread state (~50 us a step).
+    thread_state_.emplace();
+    released_.emplace();
+  }
+  ~PythonPlanner() override {
+    released_.reset();
+    thread_state_.reset();
+  }
+  PythonPlanner(const PythonPlanner&) = delete;
+  PythonPlanner& operator=(const PythonPlanner&) = delete;
+  PythonPlanner(PythonPlanner&&) = delete;
+  PythonPlanner& operator=(PythonPlanner&&) = delete;
   std::string name() const override { return name_; }
 
  private:
@@ -80,6 +96,9 @@ class PythonPlanner final : public sim::Planner {
   py::handle fn_;
   std::string name_;
   std::shared_ptr<Cancel> cancel_;
+  bool with_features_ = true;  ///< false: the callable gets None for the features
+  std::optional<py::gil_scoped_acquire> thread_state_;  // first: destroyed last
+  std::optional<py::gil_scoped_release> released_;
   sim::PlannerInitialization init_;
   features::FeatureConfig features_;
 };
@@ -112,8 +131,8 @@ std::string PythonPlanner::call(const std::shared_ptr<const features::FeatureSam
   py::gil_scoped_acquire gil;
   try {
     if (PyErr_CheckSignals() != 0) throw py::error_already_set();
-    const py::object result = fn_(features_dict(sample),
-                                  ego_dict(input));
+    const py::object result =
+        fn_(sample ? py::object(features_dict(sample)) : py::object(py::none()), ego_dict(input));
     const auto a = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(result);
     if (!a) {
       PyErr_Clear();
@@ -146,8 +165,10 @@ sim::PlannerOutput PythonPlanner::compute_impl(const sim::PlannerInput& input) {
   std::shared_ptr<const features::FeatureSample> sample;
   std::string reason;
   try {
-    sample = std::make_shared<const features::FeatureSample>(features::build_features(
-        features::from_planner_input(input, init_, features_), features_));
+    if (with_features_) {
+      sample = std::make_shared<const features::FeatureSample>(features::build_features(
+          features::from_planner_input(input, init_, features_), features_));
+    }
   } catch (const std::exception& e) {
     reason = std::string("features: ") + e.what();
   }
@@ -156,7 +177,9 @@ sim::PlannerOutput PythonPlanner::compute_impl(const sim::PlannerInput& input) {
   if (reason.empty()) {
     try {
       std::vector<geometry::Pose2> world(local.size());
-      for (std::size_t i = 0; i < local.size(); ++i) world[i] = sample->ego_pose.to_world(local[i]);
+      // The ego frame of the features: the rear axle now.
+      const geometry::Pose2& frame = input.ego().rear_axle;
+      for (std::size_t i = 0; i < local.size(); ++i) world[i] = frame.to_world(local[i]);
       const std::vector<sim::EgoDynamicState> history(input.ego_history->begin(),
                                                       input.ego_history->end());
       out.trajectory = planners::trajectory_from_poses(world, history, init_.dt_s);
@@ -194,6 +217,7 @@ struct SimulateArgs {
   std::string vehicle = "log";
   bool quiet = true;
   bool step_times = false;
+  bool planner_features = true;
 };
 
 runner::RunSpec make_spec(const SimulateArgs& a, const std::shared_ptr<Cancel>& cancel) {
@@ -235,6 +259,7 @@ runner::RunSpec make_spec(const SimulateArgs& a, const std::shared_ptr<Cancel>& 
   const std::string label = spec.planner;
   const planners::PlannerOptions options = a.options;
   const std::string registry_name = python ? std::string() : spec.planner;
+  const bool with_features = a.planner_features;
   spec.make_planner = [=](const scenario::StoreEntry&) -> std::unique_ptr<sim::Planner> {
     {
       py::gil_scoped_acquire gil;
@@ -244,7 +269,7 @@ runner::RunSpec make_spec(const SimulateArgs& a, const std::shared_ptr<Cancel>& 
       }
     }
     if (cancel->requested) throw Error("interrupted (KeyboardInterrupt)");
-    if (python) return std::make_unique<PythonPlanner>(fn, label, cancel);
+    if (python) return std::make_unique<PythonPlanner>(fn, label, cancel, with_features);
     return planners::make_planner(registry_name, options);
   };
   if (!python) (void)planners::make_planner(registry_name, options);  // a bad name fails now
@@ -310,7 +335,8 @@ void register_simulate(py::module_& m) {
          double temperature, std::int64_t solver_steps, const std::vector<std::string>& guide,
          double guide_scale, const std::string& guide_mode, bool record_plans,
          const std::optional<double>& max_duration, const std::string& vehicle,
-         const std::optional<std::string>& name, bool quiet, bool step_times) {
+         const std::optional<std::string>& name, bool quiet, bool step_times,
+         bool planner_features) {
         SimulateArgs a;
         a.store = py::hasattr(store, "path") ? store.attr("path").cast<std::string>()
                                              : py::str(store).cast<std::string>();
@@ -337,6 +363,7 @@ void register_simulate(py::module_& m) {
         a.name = name;
         a.quiet = quiet;
         a.step_times = step_times;
+        a.planner_features = planner_features;
         return simulate(a);
       },
       py::arg("store"), py::arg("planner"), py::kw_only(), py::arg("mode") = "non-reactive",
@@ -349,6 +376,7 @@ void register_simulate(py::module_& m) {
       py::arg("guide_mode") = "network", py::arg("record_plans") = false,
       py::arg("max_duration") = py::none(), py::arg("vehicle") = "log",
       py::arg("name") = py::none(), py::arg("quiet") = true, py::arg("step_times") = false,
+      py::arg("planner_features") = true,
       "Closed-loop simulation with nuPlan's metrics, as `dplan simulate`: returns the summary "
       "(what summary.json holds) and writes the run directory when out= is given. planner: a "
       "built-in name (dplan.planner_names()) or a callable plan(features, ego) -> (N, 3) "
