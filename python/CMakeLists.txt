@@ -2,7 +2,7 @@
 # holds __init__.py and the extension _core; PYTHONPATH=build/<preset>/python makes it
 # importable (docs/python.md). Installed to PREFIX/lib/python3/dist-packages/dplan.
 set(DPLAN_PYTHON_PACKAGE_DIR ${PROJECT_BINARY_DIR}/python/dplan)
-pybind11_add_module(dplan_python MODULE
+pybind11_add_module(dplan_python MODULE NO_EXTRAS  # no LTO: links like the rest of dplan
   src/module.cpp src/convert.cpp src/store.cpp src/features.cpp src/simulate.cpp src/planner.cpp)
 set_target_properties(dplan_python PROPERTIES
   OUTPUT_NAME _core

@@ -7,10 +7,13 @@
 #include <pybind11/stl.h>
 
 #include <atomic>
+#include <chrono>
+#include <condition_variable>
 #include <cmath>
 #include <map>
 #include <mutex>
 #include <optional>
+#include <thread>
 
 #include "bindings.hpp"
 #include "dplan/core/atomic_file.hpp"
@@ -130,7 +133,6 @@ std::string PythonPlanner::call(const std::shared_ptr<const features::FeatureSam
                                 std::vector<geometry::Pose2>& local) {
   py::gil_scoped_acquire gil;
   try {
-    if (PyErr_CheckSignals() != 0) throw py::error_already_set();
     const py::object result =
         fn_(sample ? py::object(features_dict(sample)) : py::object(py::none()), ego_dict(input));
     const auto a = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(result);
@@ -261,13 +263,6 @@ runner::RunSpec make_spec(const SimulateArgs& a, const std::shared_ptr<Cancel>& 
   const std::string registry_name = python ? std::string() : spec.planner;
   const bool with_features = a.planner_features;
   spec.make_planner = [=](const scenario::StoreEntry&) -> std::unique_ptr<sim::Planner> {
-    {
-      py::gil_scoped_acquire gil;
-      if (PyErr_CheckSignals() != 0) {
-        PyErr_Clear();
-        cancel->requested = true;
-      }
-    }
     if (cancel->requested) throw Error("interrupted (KeyboardInterrupt)");
     if (python) return std::make_unique<PythonPlanner>(fn, label, cancel, with_features);
     return planners::make_planner(registry_name, options);
@@ -288,10 +283,46 @@ py::dict simulate(const SimulateArgs& a) {
     };
   }
   runner::RunResult r;
+  std::exception_ptr failure;
+  std::optional<py::error_already_set> signal;  // what a signal handler raised (Ctrl-C)
   {
+    // The run on a thread of its own; this (the main) thread looks for signals every 50 ms,
+    // which Python only handles here, and cancels the run when a handler raises.
     py::gil_scoped_release nogil;
-    r = runner::run(spec);
+    std::mutex mu;
+    std::condition_variable cv;
+    bool done = false;
+    std::thread worker([&] {
+      try {
+        r = runner::run(spec);
+      } catch (...) {
+        failure = std::current_exception();
+      }
+      const std::lock_guard<std::mutex> lock(mu);
+      done = true;
+      cv.notify_one();
+    });
+    std::unique_lock<std::mutex> lock(mu);
+    while (!cv.wait_for(lock, std::chrono::milliseconds(50), [&] { return done; })) {
+      if (signal) continue;
+      lock.unlock();
+      {
+        py::gil_scoped_acquire gil;
+        if (PyErr_CheckSignals() != 0) {
+          signal.emplace();
+          cancel->requested = true;
+        }
+      }
+      lock.lock();
+    }
+    lock.unlock();
+    worker.join();
   }
+  if (signal) {
+    signal->restore();
+    throw py::error_already_set();
+  }
+  if (failure) std::rethrow_exception(failure);
   if (cancel->requested) {
     PyErr_SetString(PyExc_KeyboardInterrupt, "dplan.simulate interrupted");
     throw py::error_already_set();

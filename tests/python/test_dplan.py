@@ -11,9 +11,11 @@ the CLI on the same store.
 import json
 import os
 import shutil
+import signal
 import subprocess
 import tempfile
 import threading
+import time
 import unittest
 
 import numpy as np
@@ -133,6 +135,15 @@ class ClosedLoopTest(unittest.TestCase):
 
         with self.assertRaises(KeyboardInterrupt):
             dplan.simulate(store_path(), interrupted)
+
+    def test_ctrl_c_stops_a_long_run_soon(self):
+        timer = threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT))
+        start = time.monotonic()
+        timer.start()
+        with self.assertRaises(KeyboardInterrupt):
+            dplan.simulate(store_path(), "pdm-closed", mode="reactive")  # ~20 s uninterrupted
+        timer.join()
+        self.assertLess(time.monotonic() - start, 5.0)
 
     def test_other_python_threads_run_while_dplan_simulates(self):
         ticks = [0]

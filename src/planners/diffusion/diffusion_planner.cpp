@@ -1,5 +1,6 @@
 #include "dplan/planners/diffusion_planner.hpp"
 
+#include <dlfcn.h>
 #include <fmt/format.h>
 #include <torch/torch.h>
 
@@ -107,14 +108,20 @@ void DiffusionPlannerConfig::validate() const {
 
 std::string default_checkpoint() {
   if (const char* env = std::getenv("DPLAN_MODEL"); env != nullptr && *env != '\0') return env;
-  // An installed program (PREFIX/bin) finds the model the package installed in
-  // PREFIX/share/dplan/models; a build tree's, the source tree's.
-  std::error_code ec;
-  const std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", ec);
-  if (!ec) {
-    const auto installed =
-        exe.parent_path().parent_path() / "share" / "dplan" / "models" / "dplan-world.dpt";
-    if (std::filesystem::exists(installed, ec)) return installed.string();
+  // Installed code finds the model the package installed in PREFIX/share/dplan/models: the
+  // file holding this function is PREFIX/bin/dplan (the CLI), a program linking the static
+  // libraries, or the Python module PREFIX/lib/python3/dist-packages/dplan/_core*.so, so the
+  // prefix is up to four directories above it. A build tree's code takes the source tree's.
+  Dl_info info{};
+  if (dladdr(reinterpret_cast<void*>(&default_checkpoint), &info) != 0 &&
+      info.dli_fname != nullptr) {
+    std::error_code ec;
+    std::filesystem::path dir = std::filesystem::canonical(info.dli_fname, ec).parent_path();
+    for (int up = 0; !ec && up < 4 && !dir.empty(); ++up, dir = dir.parent_path()) {
+      const auto installed = dir.parent_path() / "share" / "dplan" / "models" / "dplan-world.dpt";
+      if (std::filesystem::exists(installed, ec)) return installed.string();
+      if (dir == dir.parent_path()) break;
+    }
   }
   return DPLAN_DEFAULT_MODEL;
 }
