@@ -1,5 +1,5 @@
 # One library per module; dependencies point one way (see ../shared/STYLE.md):
-# core <- geometry <- scenario <- io <- apps.
+# core <- geometry <- scenario <- io <- apps; core <- npz (.npy/.npz, for model and features too).
 
 dplan_library(dplan_core
   SOURCES core/progress.cpp core/runtime_info.cpp core/atomic_file.cpp
@@ -33,12 +33,18 @@ dplan_library(dplan_scenario
   PUBLIC_DEPS dplan_geometry
   PRIVATE_DEPS Boost::headers dplan_proto SQLite::SQLite3 ZLIB::ZLIB zstd::libzstd_shared OpenSSL::Crypto)
 
+# dplan::npz: NumPy .npy/.npz files (official samples and weights), libzip only: the network
+# and the features read them without the importers' GDAL and SQLite.
+dplan_library(dplan_npz
+  SOURCES io/npz.cpp
+  PUBLIC_DEPS dplan_core
+  PRIVATE_DEPS libzip::zip)
+
 dplan_library(dplan_io
   SOURCES io/json_reader.cpp io/lane_inference.cpp io/ego_kinematics.cpp io/scene_assembly.cpp io/womd_importer.cpp
-          io/scenarionet_importer.cpp io/nuplan_importer.cpp io/importer.cpp io/npz.cpp
-  PUBLIC_DEPS dplan_scenario
-  PRIVATE_DEPS Boost::headers nlohmann_json::nlohmann_json GDAL::GDAL SQLite::SQLite3 OpenSSL::Crypto
-               libzip::zip)
+          io/scenarionet_importer.cpp io/nuplan_importer.cpp io/importer.cpp
+  PUBLIC_DEPS dplan_scenario dplan_npz
+  PRIVATE_DEPS Boost::headers nlohmann_json::nlohmann_json GDAL::GDAL SQLite::SQLite3 OpenSSL::Crypto)
 
 
 dplan_library(dplan_sim

@@ -51,10 +51,9 @@ py::array readonly_view(const py::dtype& dtype, std::vector<py::ssize_t> shape, 
 py::dict features_dict(std::shared_ptr<const features::FeatureSample> sample) {
   const features::FeatureSample& s = *sample;
   // The capsule owns one reference to the sample; every array's base is the capsule.
-  const py::capsule owner(new std::shared_ptr<const features::FeatureSample>(std::move(sample)),
-                          [](void* p) {
-                            delete static_cast<std::shared_ptr<const features::FeatureSample>*>(p);
-                          });
+  const py::capsule owner(
+      new std::shared_ptr<const features::FeatureSample>(std::move(sample)),
+      [](void* p) { delete static_cast<std::shared_ptr<const features::FeatureSample>*>(p); });
   const features::FeatureDims& d = s.dims;
   const auto n = [](std::size_t v) { return static_cast<py::ssize_t>(v); };
   const py::ssize_t A = n(d.agent_num), T = n(d.time_len), S = n(d.static_num), L = n(d.lane_num),
@@ -82,8 +81,8 @@ py::dict features_dict(std::shared_ptr<const features::FeatureSample> sample) {
   if (s.has_future()) {
     out["ego_agent_future"] =
         readonly_view(f4, {F, n(features::kFutureDim)}, s.ego_agent_future.data(), owner);
-    out["neighbor_agents_future"] = readonly_view(f4, {A, F, n(features::kFutureDim)},
-                                                  s.neighbor_agents_future.data(), owner);
+    out["neighbor_agents_future"] =
+        readonly_view(f4, {A, F, n(features::kFutureDim)}, s.neighbor_agents_future.data(), owner);
   }
   static_assert(sizeof(geometry::Pose2) == 3 * sizeof(double), "Pose2 is x, y, heading");
   out["dplan_ego_pose"] = readonly_view(f8, {3}, &s.ego_pose.x, owner);
@@ -110,12 +109,12 @@ py::object new_exception(py::module_& m, const char* name, const py::tuple& base
 
 void register_errors(py::module_& m) {
   // Leaked on purpose: the translator below runs until the interpreter ends.
-  static auto* error = new py::object(
-      new_exception(m, "Error", py::make_tuple(py::handle(PyExc_RuntimeError)),
-                    "A dplan error: misuse or a broken contract (dplan::Error)."));
-  static auto* data_error = new py::object(new_exception(
-      m, "DataError", py::make_tuple(*error),
-      "Bad outside data; .file and .field name where (dplan::DataError)."));
+  static auto* error =
+      new py::object(new_exception(m, "Error", py::make_tuple(py::handle(PyExc_RuntimeError)),
+                                   "A dplan error: misuse or a broken contract (dplan::Error)."));
+  static auto* data_error = new py::object(
+      new_exception(m, "DataError", py::make_tuple(*error),
+                    "Bad outside data; .file and .field name where (dplan::DataError)."));
   static auto* store_error = new py::object(new_exception(
       m, "StoreError", py::make_tuple(*data_error), "A store that cannot be opened or read."));
   static auto* config_error = new py::object(

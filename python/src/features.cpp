@@ -108,8 +108,7 @@ void register_features(py::module_& m) {
   m.def(
       "planning_steps",
       [](const Scenario& sc, std::size_t stride_steps, double min_history_s) {
-        return features::planning_steps(sc, features::FeatureConfig{}, stride_steps,
-                                        min_history_s);
+        return features::planning_steps(sc, features::FeatureConfig{}, stride_steps, min_history_s);
       },
       py::arg("scenario"), py::arg("stride_steps") = 10, py::arg("min_history_s") = 2.0,
       "The steps `dplan features build` samples (same defaults as its --stride, --min-history).");

@@ -4,8 +4,9 @@
 
 PYBIND11_MODULE(_core, m) {
   namespace py = pybind11;
-  m.doc() = "dplan: scenario stores, features, closed-loop simulation with nuPlan's metrics and "
-            "the Diffusion Planner, at C++ speed (docs/python.md)";
+  m.doc() =
+      "dplan: scenario stores, features, closed-loop simulation with nuPlan's metrics and "
+      "the Diffusion Planner, at C++ speed (docs/python.md)";
   m.attr("__version__") = dplan::kVersion;
   m.attr("git_revision") = dplan::kGitRevision;
   dplan::python::register_errors(m);

@@ -8,8 +8,8 @@
 
 #include <atomic>
 #include <chrono>
-#include <condition_variable>
 #include <cmath>
+#include <condition_variable>
 #include <map>
 #include <mutex>
 #include <optional>
@@ -70,8 +70,7 @@ py::dict ego_dict(const sim::PlannerInput& in) {
 // released here without the GIL, which the worker threads do not hold).
 class PythonPlanner final : public sim::Planner {
  public:
-  PythonPlanner(py::handle fn, std::string name, std::shared_ptr<Cancel> cancel,
-                bool with_features)
+  PythonPlanner(py::handle fn, std::string name, std::shared_ptr<Cancel> cancel, bool with_features)
       : fn_(fn), name_(std::move(name)), cancel_(std::move(cancel)), with_features_(with_features) {
     // One Python thread state for this worker thread while the planner lives (the runner makes,
     // uses and destroys a planner on one thread): each step's GIL acquire then reuses it
@@ -113,11 +112,10 @@ void PythonPlanner::initialize_impl(const sim::PlannerInitialization& init) {
   py::dict info;
   info["route_roadblock_ids"] = init.route.roadblock_ids;
   info["route_lane_ids"] = init.route.lane_ids;
-  info["mission_goal"] =
-      init.mission_goal
-          ? py::object(py::make_tuple(init.mission_goal->x, init.mission_goal->y,
-                                      init.mission_goal->heading))
-          : py::object(py::none());
+  info["mission_goal"] = init.mission_goal
+                             ? py::object(py::make_tuple(init.mission_goal->x, init.mission_goal->y,
+                                                         init.mission_goal->heading))
+                             : py::object(py::none());
   info["wheelbase_m"] = init.vehicle.wheelbase_m;
   info["dt_s"] = init.dt_s;
   try {
@@ -243,7 +241,8 @@ runner::RunSpec make_spec(const SimulateArgs& a, const std::shared_ptr<Cancel>& 
   } else if (a.vehicle == "delivery") {
     spec.sim.vehicle = scenario::VehicleParameters::delivery_vehicle();
   } else if (a.vehicle != "log") {
-    throw ConfigError("arguments", "vehicle", "'" + a.vehicle + "' is not log, pacifica or delivery");
+    throw ConfigError("arguments", "vehicle",
+                      "'" + a.vehicle + "' is not log, pacifica or delivery");
   }
   spec.jobs = a.jobs;
   spec.out = a.out.value_or("");
@@ -276,11 +275,9 @@ py::dict simulate(const SimulateArgs& a) {
   runner::RunSpec spec = make_spec(a, cancel);
   std::map<std::string, std::vector<double>> step_seconds;
   if (a.step_times) {
-    spec.on_scenario = [&step_seconds](const scenario::Scenario& sc,
-                                       const sim::SimulationHistory& h,
-                                       const metrics::ScenarioScore&) {
-      step_seconds[sc.id] = h.plan_seconds;
-    };
+    spec.on_scenario = [&step_seconds](
+                           const scenario::Scenario& sc, const sim::SimulationHistory& h,
+                           const metrics::ScenarioScore&) { step_seconds[sc.id] = h.plan_seconds; };
   }
   runner::RunResult r;
   std::exception_ptr failure;
@@ -360,12 +357,11 @@ void register_simulate(py::module_& m) {
       [](const py::object& store, const py::object& planner, const std::string& mode,
          const std::optional<std::string>& split, const std::optional<std::string>& tag,
          const std::optional<std::vector<std::string>>& scenarios,
-         const std::optional<std::size_t>& limit, const std::optional<std::string>& shard,
-         int jobs, const std::optional<std::string>& out,
-         const std::optional<std::string>& checkpoint, std::int64_t samples, std::uint64_t seed,
-         double temperature, std::int64_t solver_steps, const std::vector<std::string>& guide,
-         double guide_scale, const std::string& guide_mode, bool record_plans,
-         const std::optional<double>& max_duration, const std::string& vehicle,
+         const std::optional<std::size_t>& limit, const std::optional<std::string>& shard, int jobs,
+         const std::optional<std::string>& out, const std::optional<std::string>& checkpoint,
+         std::int64_t samples, std::uint64_t seed, double temperature, std::int64_t solver_steps,
+         const std::vector<std::string>& guide, double guide_scale, const std::string& guide_mode,
+         bool record_plans, const std::optional<double>& max_duration, const std::string& vehicle,
          const std::optional<std::string>& name, bool quiet, bool step_times,
          bool planner_features) {
         SimulateArgs a;
@@ -398,11 +394,10 @@ void register_simulate(py::module_& m) {
         return simulate(a);
       },
       py::arg("store"), py::arg("planner"), py::kw_only(), py::arg("mode") = "non-reactive",
-      py::arg("split") = py::none(), py::arg("tag") = py::none(),
-      py::arg("scenarios") = py::none(), py::arg("limit") = py::none(),
-      py::arg("shard") = py::none(), py::arg("jobs") = 1, py::arg("out") = py::none(),
-      py::arg("checkpoint") = py::none(), py::arg("samples") = 0, py::arg("seed") = 0,
-      py::arg("temperature") = 0.5, py::arg("solver_steps") = 10,
+      py::arg("split") = py::none(), py::arg("tag") = py::none(), py::arg("scenarios") = py::none(),
+      py::arg("limit") = py::none(), py::arg("shard") = py::none(), py::arg("jobs") = 1,
+      py::arg("out") = py::none(), py::arg("checkpoint") = py::none(), py::arg("samples") = 0,
+      py::arg("seed") = 0, py::arg("temperature") = 0.5, py::arg("solver_steps") = 10,
       py::arg("guide") = std::vector<std::string>{}, py::arg("guide_scale") = 1.0,
       py::arg("guide_mode") = "network", py::arg("record_plans") = false,
       py::arg("max_duration") = py::none(), py::arg("vehicle") = "log",

@@ -1,11 +1,12 @@
 // dplan.Store and dplan.Scenario: a scenario store opened read-only, its index, and scenarios
 // with their ego, agents, map layers and route as NumPy arrays and plain Python objects.
+#include "dplan/scenario/store.hpp"
+
 #include <pybind11/stl.h>
 
 #include <string>
 
 #include "bindings.hpp"
-#include "dplan/scenario/store.hpp"
 
 namespace dplan::python {
 
@@ -48,7 +49,8 @@ py::dict lane(const scenario::Lane& l) {
   d["right_boundary"] = points(l.right_boundary.points());
   d["polygon"] = polygon(l.polygon);
   d["width_m"] = l.width_m;
-  d["speed_limit_mps"] = l.speed_limit_mps ? py::object(py::float_(*l.speed_limit_mps)) : py::none();
+  d["speed_limit_mps"] =
+      l.speed_limit_mps ? py::object(py::float_(*l.speed_limit_mps)) : py::none();
   d["roadblock_id"] = optional_id(l.roadblock_id);
   d["incoming"] = l.incoming;
   d["outgoing"] = l.outgoing;
@@ -160,8 +162,8 @@ py::dict ego(const scenario::EgoTrack& e) {
   py::dict d;
   d["states"] = states;
   d["valid"] = valid;
-  d["columns"] = std::vector<std::string>{"x", "y", "heading", "v_lon", "v_lat", "a_lon", "a_lat",
-                                          "steering_angle", "yaw_rate"};
+  d["columns"] = std::vector<std::string>{"x",     "y",     "heading",        "v_lon",   "v_lat",
+                                          "a_lon", "a_lat", "steering_angle", "yaw_rate"};
   d["vehicle"] = vehicle(e.vehicle);
   d["source_id"] = e.source_id;
   d["inferred"] = e.inferred;
@@ -273,12 +275,11 @@ void register_scenario(py::module_& m) {
       .def_property_readonly("num_steps", &Scenario::num_steps)
       .def_property_readonly("last_simulation_step", &Scenario::last_simulation_step)
       .def_property_readonly("duration_s", &Scenario::duration_s)
-      .def_property_readonly("timestamps_us",
-                             [](const Scenario& s) {
-                               return copy_array(
-                                   s.timestamps_us,
-                                   {static_cast<py::ssize_t>(s.timestamps_us.size())});
-                             })
+      .def_property_readonly(
+          "timestamps_us",
+          [](const Scenario& s) {
+            return copy_array(s.timestamps_us, {static_cast<py::ssize_t>(s.timestamps_us.size())});
+          })
       .def_property_readonly("frame",
                              [](const Scenario& s) {
                                py::dict d;
@@ -346,8 +347,8 @@ void register_store(py::module_& m) {
               out.push_back(e.id);
             return out;
           },
-          py::arg("split") = py::none(), py::arg("tag") = py::none(),
-          py::arg("limit") = py::none(), "The ids of list(...).")
+          py::arg("split") = py::none(), py::arg("tag") = py::none(), py::arg("limit") = py::none(),
+          "The ids of list(...).")
       .def(
           "load",
           [](const ScenarioStore& s, const std::string& id) {

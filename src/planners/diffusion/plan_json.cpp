@@ -57,8 +57,7 @@ json ego_json(const DiffusionPlan& plan, const scenario::Scenario& sc, std::size
 
 }  // namespace
 
-json plan_scenario_step(DiffusionPlanner& planner, const scenario::Scenario& sc,
-                        std::size_t step) {
+json plan_scenario_step(DiffusionPlanner& planner, const scenario::Scenario& sc, std::size_t step) {
   if (step >= sc.num_steps()) {
     throw ConfigError(
         "command line", "--step",
@@ -91,7 +90,8 @@ json plan_scenario_step(DiffusionPlanner& planner, const scenario::Scenario& sc,
   out["ego"] = ego_json(plan, sc, step, now_us);
   json nb = json::array();
   for (const auto& p : plan.predictions)
-    nb.push_back({{"track_id", p.track_id}, {"trajectory", poses_json(p.poses, p.times_us, now_us)}});
+    nb.push_back(
+        {{"track_id", p.track_id}, {"trajectory", poses_json(p.poses, p.times_us, now_us)}});
   out["neighbors"] = nb;
   if (plan.samples.size() > 1) {
     json samples = json::array();
