@@ -141,3 +141,12 @@ install(FILES ${PROJECT_BINARY_DIR}/dplanConfig.cmake ${PROJECT_BINARY_DIR}/dpla
 if(DPLAN_BUILD_BENCH)
   add_subdirectory(bench)
 endif()
+
+# The layering, checked on every configure (cmake/dplan_layering.cmake).
+include(dplan_layering)
+dplan_forbid_links(dplan_model GDAL::GDAL SQLite::SQLite3 dplan_io dplan_scenario)
+dplan_forbid_links(dplan_npz GDAL::GDAL SQLite::SQLite3 torch)
+dplan_forbid_links(dplan_features GDAL::GDAL dplan_io torch)
+foreach(module dplan_scenario dplan_sim dplan_metrics)
+  dplan_forbid_links(${module} torch dplan_model dplan_features)
+endforeach()

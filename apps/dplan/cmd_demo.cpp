@@ -62,6 +62,7 @@ fs::path ensure_store(const DemoOptions& o) {
   world::BuildOptions b;
   b.jobs = std::max(1, o.jobs);
   b.splits = {"bench14"};
+  b.sumo_home = env_or("SUMO_HOME");
   world::build_world(world::world_preset("tiny"), b, s);
   return store;
 }
@@ -225,7 +226,9 @@ void register_demo(CLI::App& app, Action& action) {
       app.add_subcommand("demo", "The one-command tour: closed loop, renders, videos, HTML report");
   auto common = [&](CLI::App* c) {
     c->add_option("--out", opt->out, "Output directory")->capture_default_str();
-    c->add_option("--checkpoint", opt->checkpoint, "Model (default: the shipped one)");
+    c->add_option("--checkpoint", opt->checkpoint,
+                  "Model (default: $DPLAN_MODEL, else the shipped one)")
+        ->envname("DPLAN_MODEL");
     c->add_option("--store", opt->store,
                   "Scenario store (default: OUT/world.db, built if missing)");
     c->add_option("--samples", opt->samples, "Sampled plans drawn per scene")

@@ -24,7 +24,9 @@ void register_diagnose(CLI::App& app, Action& action) {
       "ADE/FDE at 1, 3, 8 s of plans and neighbour predictions on held-out samples, next to "
       "constant velocity and standing still, first points, route coverage; per scenario type");
   ol->add_option("--data", o->open_loop.data, ".npz samples (dplan features build)")->required();
-  ol->add_option("--checkpoint", o->open_loop.checkpoint, "The model (default: the shipped one)");
+  ol->add_option("--checkpoint", o->open_loop.checkpoint,
+                 "The model (default: $DPLAN_MODEL, else the shipped one)")
+      ->envname("DPLAN_MODEL");
   ol->add_option("--store", o->open_loop.store, "The samples' store, for the scenario types");
   ol->add_option("--limit", o->open_loop.limit, "At most this many samples, evenly spaced");
   ol->add_option("--seed", o->open_loop.seed, "Noise seed")->default_val(0);

@@ -224,8 +224,9 @@ void register_import(CLI::App& app, Action& action) {
       ->default_val(3.7);
   cmd->add_option("--nuplan-map", opt->nuplan_map, "nuplan: the map .gpkg to use for every log");
   cmd->add_option(
-      "--nuplan-maps-root", opt->nuplan_maps_root,
-      "nuplan: maps root (<root>/<location>/<version>/map.gpkg); default $NUPLAN_MAPS_ROOT");
+         "--nuplan-maps-root", opt->nuplan_maps_root,
+         "nuplan: maps root (<root>/<location>/<version>/map.gpkg); default $NUPLAN_MAPS_ROOT")
+      ->envname("NUPLAN_MAPS_ROOT");
   cmd->add_option("--nuplan-duration", opt->io.nuplan_scenario_duration_s,
                   "nuplan: scenario length in seconds")
       ->default_val(15.0);

@@ -70,7 +70,8 @@ void register_plan(CLI::App& app, Action& action) {
   auto opt = std::make_shared<PlanCmdOptions>();
   auto* cmd = app.add_subcommand("plan", "One Diffusion Planner plan for a scenario step (JSON)");
   cmd->add_option("--checkpoint", opt->checkpoint,
-                  "Weights (.dpt or official .npz); default: the shipped model");
+                  "Weights (.dpt or official .npz); default: $DPLAN_MODEL, else the shipped model")
+      ->envname("DPLAN_MODEL");
   cmd->add_option("--store", opt->store, "Scenario store")->required();
   cmd->add_option("--scenario", opt->scenario, "Scenario id")->required();
   cmd->add_option("--step", opt->step, "Scenario step (default: the scenario's current step)");

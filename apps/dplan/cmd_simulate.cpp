@@ -102,7 +102,8 @@ void register_simulate(CLI::App& app, Action& action) {
   cmd->add_option("--planner", opt->planner, "Planner (required unless --merge)")
       ->check(CLI::IsMember(planners::planner_names()));
   cmd->add_option("--checkpoint", opt->planner_options.checkpoint,
-                  "Learned planners: the checkpoint");
+                  "Learned planners: the checkpoint (default: $DPLAN_MODEL, else the shipped one)")
+      ->envname("DPLAN_MODEL");
   cmd->add_option("--device", opt->planner_options.device, "cpu or cuda")->default_val("cpu");
   cmd->add_option("--threads", opt->planner_options.threads,
                   "Learned planners: intra-op threads per simulation")

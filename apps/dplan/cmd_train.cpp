@@ -78,6 +78,7 @@ int run_train(const TrainCliOptions& o) {
   if (o.ego_state_input) cfg.ego_state_input = true;
   train::TrainHooks hooks;
   hooks.quiet = o.quiet;
+  apply_dist_timeout(hooks);
   const auto r = train::train(cfg, o.out, o.resume, hooks);
   if (!o.quiet) {
     const std::string val = std::isfinite(r.last_val_loss)

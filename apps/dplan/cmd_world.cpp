@@ -61,6 +61,7 @@ int run_build(const WorldBuildOptions& opt) {
   b.replace = opt.replace;
   b.quiet = opt.quiet || opt.json;
   b.keep_temp = opt.keep_temp;
+  b.sumo_home = env_or("SUMO_HOME");
   b.validate();
   const world::WorldPreset preset = world::world_preset(opt.preset);
   std::error_code ec;

@@ -1,8 +1,12 @@
 #include "commands.hpp"
 
 #include <algorithm>
+#include <cstdlib>
 #include <utility>
 #include <vector>
+
+#include "dplan/core/error.hpp"
+#include "dplan/model/layers.hpp"
 
 namespace dplan::cli {
 
@@ -33,6 +37,21 @@ void register_all_commands(CLI::App& app, Action& action) {
   std::stable_sort(r.begin(), r.end(),
                    [](const auto& a, const auto& b) { return a.first < b.first; });
   for (const auto& [order, fn] : r) fn(app, action);
+}
+
+std::string env_or(const char* name, const std::string& fallback) {
+  const char* v = std::getenv(name);
+  return v != nullptr && *v != '\0' ? std::string(v) : fallback;
+}
+
+void apply_process_environment() {
+  if (const std::string gemm = env_or("DPLAN_GEMM"); !gemm.empty()) {
+    try {
+      model::set_linear_kernel_isa(gemm);
+    } catch (const ConfigError& e) {
+      throw ConfigError("environment", "DPLAN_GEMM", e.message());
+    }
+  }
 }
 
 }  // namespace dplan::cli

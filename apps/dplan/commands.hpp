@@ -43,4 +43,12 @@ const std::vector<std::string>& command_line();
 /// Printed by `dplan --version`.
 std::string version_text();
 
+/// The environment variables the CLI maps onto the library's settings (the library reads none;
+/// docs/errors.md): $name if set and not empty, else `fallback`.
+std::string env_or(const char* name, const std::string& fallback = "");
+
+/// The process-wide settings from the environment, before any command runs: DPLAN_GEMM caps the
+/// inference kernel's instruction set (model::set_linear_kernel_isa). Throws ConfigError.
+void apply_process_environment();
+
 }  // namespace dplan::cli

@@ -37,6 +37,7 @@ int main(int argc, char** argv) {
     return kOk;
   }
   try {
+    apply_process_environment();
     return action();
   } catch (const dplan::DataError& e) {
     std::cerr << "dplan: error: " << e.what() << '\n';

@@ -3,6 +3,7 @@
 //   DPLAN_FUSED=off         the fused training kernels off (plain ATen ops, the same masks)
 //   DPLAN_DROPOUT_SALT=K    another stream of dropout masks (default 0)
 //   DPLAN_CPU_CACHE_MB=N    the training buffer cache's cap in MiB (0: off; default: half the RAM)
+//   DPLAN_DIST_TIMEOUT_S=S  distributed runs: seconds before a stuck collective fails (300)
 #pragma once
 
 #include <cstdint>
@@ -45,6 +46,18 @@ inline void apply_training_environment() {
     model::set_dropout_stream(static_cast<std::uint64_t>(env_integer("DPLAN_DROPOUT_SALT", v)));
   if (const char* v = std::getenv("DPLAN_CPU_CACHE_MB"); v != nullptr && *v != '\0')
     train::set_cpu_cache_limit_mb(env_integer("DPLAN_CPU_CACHE_MB", v));
+}
+
+/// TrainHooks::dist_timeout_s from DPLAN_DIST_TIMEOUT_S (unchanged when it is not set).
+inline void apply_dist_timeout(train::TrainHooks& hooks) {
+  const char* v = std::getenv("DPLAN_DIST_TIMEOUT_S");
+  if (v == nullptr || *v == '\0') return;
+  char* end = nullptr;
+  const double s = std::strtod(v, &end);
+  if (end == v || *end != '\0' || !(s > 0.0))
+    throw ConfigError("environment", "DPLAN_DIST_TIMEOUT_S",
+                      std::string("must be a positive number of seconds, got '") + v + "'");
+  hooks.dist_timeout_s = s;
 }
 
 /// torchrun's job for `--nproc N`: N ranks of this same command line without `--nproc`, plus

@@ -9,6 +9,8 @@
 #include <cstdint>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
 #include <vector>
 
 #include "dplan/features/feature_sample.hpp"
@@ -36,6 +38,12 @@ py::array_t<T> copy_array(const std::vector<T>& values, std::vector<py::ssize_t>
 /// bool / int64 / float64 arrays viewing the sample's own memory (no copy), which the dict's
 /// arrays keep alive; map_name and token as str.
 py::dict features_dict(std::shared_ptr<const features::FeatureSample> sample);
+
+/// The module maps the environment variables users know from the CLI, as the CLI does (the
+/// library reads none): a checkpoint left None is $DPLAN_MODEL when set ("" otherwise: the
+/// shipped model), and apply_environment() applies DPLAN_GEMM at import.
+std::string checkpoint_or_environment(const std::optional<std::string>& checkpoint);
+void apply_environment();
 
 void register_errors(py::module_& m);
 void register_store(py::module_& m);

@@ -1,11 +1,13 @@
 // JSON values and feature samples as Python objects, and the dplan exceptions as Python ones.
 #include <pybind11/stl.h>
 
+#include <cstdlib>
 #include <string>
 
 #include "bindings.hpp"
 #include "dplan/core/error.hpp"
 #include "dplan/model/checkpoint.hpp"
+#include "dplan/model/layers.hpp"
 
 namespace dplan::python {
 
@@ -90,6 +92,22 @@ py::dict features_dict(std::shared_ptr<const features::FeatureSample> sample) {
   out["dplan_lane_ids"] = readonly_view(i8, {L}, s.lane_ids.data(), owner);
   out["dplan_route_lane_ids"] = readonly_view(i8, {R}, s.route_lane_ids.data(), owner);
   return out;
+}
+
+std::string checkpoint_or_environment(const std::optional<std::string>& checkpoint) {
+  if (checkpoint) return *checkpoint;
+  const char* v = std::getenv("DPLAN_MODEL");
+  return v != nullptr ? std::string(v) : std::string();
+}
+
+void apply_environment() {
+  const char* v = std::getenv("DPLAN_GEMM");
+  if (v == nullptr || *v == '\0') return;
+  try {
+    model::set_linear_kernel_isa(v);
+  } catch (const ConfigError& e) {
+    throw ConfigError("environment", "DPLAN_GEMM", e.message());
+  }
 }
 
 namespace {

@@ -10,6 +10,7 @@ PYBIND11_MODULE(_core, m) {
   m.attr("__version__") = dplan::kVersion;
   m.attr("git_revision") = dplan::kGitRevision;
   dplan::python::register_errors(m);
+  dplan::python::apply_environment();
   dplan::python::register_store(m);
   dplan::python::register_features(m);
   dplan::python::register_simulate(m);

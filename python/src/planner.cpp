@@ -17,7 +17,7 @@ void register_planner(py::module_& m) {
                        const std::string& guide_mode, double temperature, std::uint64_t seed,
                        int threads, bool use_route, bool use_speed_limits) {
              planners::DiffusionPlannerConfig cfg;
-             cfg.checkpoint = checkpoint.value_or("");
+             cfg.checkpoint = checkpoint_or_environment(checkpoint);
              cfg.samples = samples;
              cfg.guide = guidance;
              cfg.guide_scale = guide_scale;
@@ -34,7 +34,8 @@ void register_planner(py::module_& m) {
            py::arg("guidance") = std::vector<std::string>{}, py::arg("guide_scale") = 1.0,
            py::arg("guide_mode") = "network", py::arg("temperature") = 0.5, py::arg("seed") = 0,
            py::arg("threads") = 1, py::arg("use_route") = true, py::arg("use_speed_limits") = true,
-           "checkpoint: .dpt or official .npz (None: the shipped model); guidance: --guide specs "
+           "checkpoint: .dpt or official .npz (None: $DPLAN_MODEL, else the shipped model); "
+           "guidance: --guide specs "
            "such as 'collision:1' (docs/guidance.md). Raises dplan.CheckpointError / ConfigError.")
       .def_property_readonly("checkpoint",
                              [](const DiffusionPlanner& p) { return p.config().checkpoint; })

@@ -376,7 +376,7 @@ void register_simulate(py::module_& m) {
         a.shard = shard;
         a.jobs = jobs;
         a.out = out;
-        a.options.checkpoint = checkpoint.value_or("");
+        a.options.checkpoint = checkpoint_or_environment(checkpoint);
         a.options.samples = samples;
         a.options.seed = seed;
         a.options.temperature = temperature;

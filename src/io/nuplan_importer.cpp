@@ -1174,9 +1174,6 @@ fs::path resolve_map(const ImportOptions& options, const LogInfo& log, const std
   if (options.nuplan_maps_root) {
     root = *options.nuplan_maps_root;
     root_from = "--nuplan-maps-root";
-  } else if (const char* env = std::getenv("NUPLAN_MAPS_ROOT"); env != nullptr && *env != '\0') {
-    root = env;
-    root_from = "$NUPLAN_MAPS_ROOT";
   } else {
     throw DataError(db_file, "log.map_version",
                     "no map for map '" +

@@ -63,6 +63,7 @@ torch::Tensor linear(const torch::Tensor& x, const torch::Tensor& weight, const 
 }
 
 const char* linear_kernel_isa() { return detail::LinearKernel::isa(); }
+void set_linear_kernel_isa(const std::string& cap) { detail::LinearKernel::set_isa_cap(cap); }
 
 void set_fused_training_kernels(bool on) { detail::set_fused_kernels(on); }
 bool fused_training_kernels() { return detail::fused_kernels(); }

@@ -136,16 +136,10 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
   cfg.validate();
   const auto t_start = std::chrono::steady_clock::now();
   // A peer that dies makes the collectives time out with an error naming the rank, instead of
-  // hanging: 5 minutes by default (validation runs on rank 0 while the others wait),
-  // DPLAN_DIST_TIMEOUT_S to change it.
-  std::chrono::milliseconds timeout = std::chrono::minutes(5);
-  if (const char* env = std::getenv("DPLAN_DIST_TIMEOUT_S"); env != nullptr && *env != '\0') {
-    const double s = std::atof(env);
-    if (!(s > 0.0))
-      throw ConfigError("environment", "DPLAN_DIST_TIMEOUT_S",
-                        "must be a positive number of seconds");
-    timeout = std::chrono::milliseconds(static_cast<std::int64_t>(s * 1000.0));
-  }
+  // hanging (validation runs on rank 0 while the others wait).
+  if (!(hooks.dist_timeout_s > 0.0))
+    throw ConfigError("settings", "dist_timeout_s", "must be a positive number of seconds");
+  const std::chrono::milliseconds timeout(static_cast<std::int64_t>(hooks.dist_timeout_s * 1000.0));
   DistributedContext dist = DistributedContext::from_environment(timeout);
   const torch::Device device(cfg.device);
   torch::set_num_threads(cfg.threads);

@@ -137,9 +137,7 @@ double BuildReport::train_samples_per_cpu_minute() const {
 }
 
 std::string resolve_sumo_home(const std::string& configured) {
-  if (!configured.empty()) return configured;
-  if (const char* env = std::getenv("SUMO_HOME"); env != nullptr && *env != '\0') return env;
-  return "/usr/share/sumo";
+  return configured.empty() ? std::string("/usr/share/sumo") : configured;
 }
 
 BuildReport build_world(const WorldPreset& preset, const BuildOptions& options,

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "dplan/scenario/store.hpp"
+#include "support/nuplan_fixture.hpp"
 #include "support/test_support.hpp"
 
 namespace dplan {
@@ -42,6 +43,18 @@ TEST(Cli, EverySubcommandHasHelp) {
   }
   EXPECT_NE(run_command(dplan() + " --no-such-flag").exit_code, 0);
   EXPECT_NE(run_command(dplan() + " import womd").exit_code, 0);  // --out missing
+}
+
+// The library reads no environment variables; the CLI maps the ones users know onto options.
+TEST(Cli, NuplanMapsRootFromTheEnvironment) {
+  const TempDir dir;
+  const test::NuplanFixture fx = test::write_nuplan_fixture(dir.path() / "fixture", {});
+  const std::string store = (dir.path() / "s.db").string();
+  const std::string cmd = " import nuplan " + fx.db_path.string() + " --out " + store + " -q";
+  EXPECT_EQ(run_command(dplan() + cmd).exit_code, 2);  // no map
+  EXPECT_EQ(
+      run_command("NUPLAN_MAPS_ROOT=" + fx.maps_root.string() + " " + dplan() + cmd).exit_code, 0);
+  EXPECT_EQ(scenario::ScenarioStore::open(store).size(), 2u);
 }
 
 TEST(Cli, ImportWomdAndInfoJsonAgreeWithTheManifest) {

@@ -1,7 +1,6 @@
 // The closed-loop adapter: a FeatureInput from what a sim::Planner receives (the official
-// `DataProcessor.observation_adapter`). Header-only on purpose: it reads plain fields of the sim
-// types, so dplan_features does not link dplan_sim; a planner that includes this header links
-// both anyway.
+// `DataProcessor.observation_adapter`). It reads the sim types, so dplan_features links
+// dplan_sim (features <- sim in the module graph; sim does not know features).
 //
 //   void initialize_impl(const sim::PlannerInitialization& init) override { init_ = init; }
 //   sim::PlannerOutput compute_impl(const sim::PlannerInput& in) override {

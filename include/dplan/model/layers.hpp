@@ -65,8 +65,12 @@ class LinearKernel;
 torch::Tensor linear(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias,
                      detail::LinearKernel* kernel);
 
-/// The instruction set of that kernel: "avx512", "avx2" or "none" (DPLAN_GEMM=off|avx2 caps it).
+/// The instruction set of that kernel: "avx512", "avx2" or "none".
 const char* linear_kernel_isa();
+/// Caps that instruction set: "avx512" (default: the best the CPU has), "avx2" or "off" (ATen
+/// only); the CLI maps DPLAN_GEMM onto it. Call before the first plan: throws dplan::Error
+/// once the kernel is in use with another cap, dplan::ConfigError for an unknown value.
+void set_linear_kernel_isa(const std::string& cap);
 
 /// The fused training kernels (dropout, the attention's small products; docs/training.md,
 /// "Speed"): on by default; off routes training through plain ATen ops with the same dropout

@@ -50,10 +50,10 @@ struct DiffusionPlannerConfig {
   void validate() const;
 };
 
-/// The shipped model: $DPLAN_MODEL if set; else, for installed code (PREFIX/bin/dplan, a
-/// program in PREFIX/bin, the Python module in PREFIX/lib/python3/dist-packages/dplan),
-/// PREFIX/share/dplan/models/dplan-world.dpt when it exists; else models/dplan-world.dpt of
-/// the source tree the library was built from.
+/// The shipped model (the CLI's --checkpoint defaults to $DPLAN_MODEL before this): for installed
+/// code (PREFIX/bin/dplan, a program in PREFIX/bin, the Python module in
+/// PREFIX/lib/python3/dist-packages/dplan), PREFIX/share/dplan/models/dplan-world.dpt when it
+/// exists; else models/dplan-world.dpt of the source tree the library was built from.
 std::string default_checkpoint();
 
 /// One plan in the world frame.

@@ -29,6 +29,9 @@ struct TrainResult {
 
 struct TrainHooks {
   bool quiet = false;  ///< no progress line
+  /// Distributed runs: a collective waiting longer than this fails naming the rank (a dead
+  /// peer) instead of hanging. The CLI maps DPLAN_DIST_TIMEOUT_S onto it.
+  double dist_timeout_s = 300.0;
   /// Called after every optimiser step with (step, loss); return false to stop (tests).
   std::function<bool(std::int64_t, double)> on_step;
 };

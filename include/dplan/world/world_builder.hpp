@@ -26,7 +26,7 @@ struct BuildOptions {
   /// Splits to build ("train", "val", "test", "bench14"); empty: all. A split's content is the
   /// same as in a full build.
   std::vector<std::string> splits;
-  std::string sumo_home;           ///< default: $SUMO_HOME, else /usr/share/sumo
+  std::string sumo_home;           ///< default: /usr/share/sumo (the CLI passes $SUMO_HOME)
   std::filesystem::path temp_dir;  ///< default: the system temporary directory
   bool replace = false;            ///< overwrite scenarios already in the store
   bool quiet = false;              ///< no progress line
@@ -77,7 +77,7 @@ struct BuildReport {
 BuildReport build_world(const WorldPreset& preset, const BuildOptions& options,
                         scenario::ScenarioStore& store);
 
-/// The SUMO home used: options.sumo_home, else $SUMO_HOME, else /usr/share/sumo.
+/// The SUMO home used: options.sumo_home, else /usr/share/sumo (Debian's).
 std::string resolve_sumo_home(const std::string& configured);
 
 }  // namespace dplan::world

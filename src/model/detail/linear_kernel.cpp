@@ -4,11 +4,13 @@
 
 #include <algorithm>
 #include <array>
-#include <cstdlib>
+#include <atomic>
 #include <cstring>
 #include <limits>
 #include <string>
 #include <utility>
+
+#include "dplan/core/error.hpp"
 
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
 #define DPLAN_X86_KERNELS 1
@@ -21,22 +23,28 @@ namespace {
 
 enum class Isa { kNone, kAvx2, kAvx512 };
 
+// The highest instruction set allowed (set_isa_cap), latched at the kernel's first use: panels
+// packed for one width must not meet the other's kernel.
+std::atomic<int> g_cap{static_cast<int>(Isa::kAvx512)};
+std::atomic<bool> g_latched{false};
+
 Isa detect_isa() {
 #ifdef DPLAN_X86_KERNELS
-  const char* env = std::getenv("DPLAN_GEMM");
-  const std::string cap = env ? env : "";
-  if (cap == "off" || cap == "none") return Isa::kNone;
   __builtin_cpu_init();
   const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
   const bool avx512 = __builtin_cpu_supports("avx512f");
-  if (avx512 && cap != "avx2") return Isa::kAvx512;
-  if (avx2) return Isa::kAvx2;
+  const int cap = g_cap.load();
+  if (avx512 && cap >= static_cast<int>(Isa::kAvx512)) return Isa::kAvx512;
+  if (avx2 && cap >= static_cast<int>(Isa::kAvx2)) return Isa::kAvx2;
 #endif
   return Isa::kNone;
 }
 
 Isa the_isa() {
-  static const Isa isa = detect_isa();
+  static const Isa isa = [] {
+    g_latched = true;
+    return detect_isa();
+  }();
   return isa;
 }
 
@@ -152,6 +160,20 @@ struct LinearKernel::Packed {
 
 LinearKernel::LinearKernel() = default;
 LinearKernel::~LinearKernel() = default;
+
+void LinearKernel::set_isa_cap(const std::string& cap) {
+  Isa want = Isa::kAvx512;
+  if (cap == "off" || cap == "none") {
+    want = Isa::kNone;
+  } else if (cap == "avx2") {
+    want = Isa::kAvx2;
+  } else if (cap != "avx512" && !cap.empty()) {
+    throw ConfigError("settings", "linear kernel", "'" + cap + "' is not avx512, avx2 or off");
+  }
+  if (g_latched && g_cap.load() != static_cast<int>(want))
+    throw Error("set_linear_kernel_isa: the kernel is already in use; set it before planning");
+  g_cap = static_cast<int>(want);
+}
 
 const char* LinearKernel::isa() {
   switch (the_isa()) {

@@ -12,6 +12,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <memory>
+#include <string>
 
 namespace dplan::model::detail {
 
@@ -22,8 +23,11 @@ class LinearKernel {
   LinearKernel(const LinearKernel&) = delete;
   LinearKernel& operator=(const LinearKernel&) = delete;
 
-  /// The instruction set in use: "avx512", "avx2" or "none". DPLAN_GEMM=off|avx2|avx512 caps it.
+  /// The instruction set in use: "avx512", "avx2" or "none" (at most set_isa_cap's).
   static const char* isa();
+  /// Caps the instruction set: "avx512" (default, the best the CPU has), "avx2", "off". Throws
+  /// dplan::ConfigError for another value, dplan::Error once the kernel is in use with another.
+  static void set_isa_cap(const std::string& cap);
   static bool supported();
   /// Largest row count routed here: 48 with AVX2 (more rows: BLAS is faster), no limit with
   /// AVX-512.

@@ -107,7 +107,6 @@ void DiffusionPlannerConfig::validate() const {
 }
 
 std::string default_checkpoint() {
-  if (const char* env = std::getenv("DPLAN_MODEL"); env != nullptr && *env != '\0') return env;
   // Installed code finds the model the package installed in PREFIX/share/dplan/models: the
   // file holding this function is PREFIX/bin/dplan (the CLI), a program linking the static
   // libraries, or the Python module PREFIX/lib/python3/dist-packages/dplan/_core*.so, so the

@@ -508,12 +508,15 @@ TEST_F(NuplanImport, MapFromAnExplicitPath) {
   EXPECT_EQ(import(fx(), opt).size(), 2u);
 }
 
-TEST_F(NuplanImport, MapFromTheEnvironment) {
+// The library reads no environment variables: $NUPLAN_MAPS_ROOT is the CLI's to map onto
+// ImportOptions::nuplan_maps_root (cli_test covers that).
+TEST_F(NuplanImport, TheLibraryIgnoresNuplanMapsRootInTheEnvironment) {
   ::setenv("NUPLAN_MAPS_ROOT", fx().maps_root.c_str(), 1);
   ImportReport report;
-  const auto scs = io::make_importer("nuplan", {})->import_file(fx().db_path, report);
+  const DataError e =
+      data_error([&] { io::make_importer("nuplan", {})->import_file(fx().db_path, report); });
   ::unsetenv("NUPLAN_MAPS_ROOT");
-  EXPECT_EQ(scs.size(), 2u);
+  EXPECT_EQ(e.field(), "log.map_version");
 }
 
 TEST_F(NuplanImport, MapFromTheOnlyVersionDirectoryWithoutTheVersionFile) {
