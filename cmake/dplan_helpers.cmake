@@ -78,3 +78,9 @@ endfunction()
 if(NOT DEFINED DPLAN_SHARED_DATA)
   get_filename_component(DPLAN_SHARED_DATA "${PROJECT_SOURCE_DIR}/../shared/data" ABSOLUTE)
 endif()
+
+# dplan_planner_module(FUNCTION): a planner module's `std::vector<planners::PlannerFactory>
+# FUNCTION()`, which the registry calls (src/CMakeLists.txt writes the list it includes).
+function(dplan_planner_module fn)
+  set_property(GLOBAL APPEND PROPERTY DPLAN_PLANNER_MODULES ${fn})
+endfunction()

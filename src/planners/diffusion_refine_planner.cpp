@@ -8,6 +8,7 @@
 #include "dplan/core/error.hpp"
 #include "dplan/features/feature_builder.hpp"
 #include "dplan/features/sim_adapter.hpp"
+#include "dplan/planners/registry.hpp"
 
 namespace dplan::planners {
 
@@ -104,6 +105,19 @@ sim::PlannerOutput DiffusionRefinePlanner::compute_impl(const sim::PlannerInput&
     out.message = std::string("trajectory: ") + e.what();
   }
   return out;
+}
+
+std::vector<PlannerFactory> diffusion_refine_planner_factories() {
+  PlannerFactory f;
+  f.name = "diffusion-refine";
+  f.order = 50;
+  f.make = [](const PlannerOptions& o) -> std::unique_ptr<sim::Planner> {
+    DiffusionRefineConfig cfg;
+    cfg.diffusion = diffusion_config_from(o, cfg.diffusion.samples);
+    return std::make_unique<DiffusionRefinePlanner>(cfg);
+  };
+  f.checkpoint = diffusion_checkpoint;
+  return {f};
 }
 
 }  // namespace dplan::planners

@@ -56,6 +56,15 @@ struct DiffusionPlannerConfig {
 /// exists; else models/dplan-world.dpt of the source tree the library was built from.
 std::string default_checkpoint();
 
+struct PlannerOptions;  // dplan/planners/registry.hpp
+
+/// The planner's configuration from the registry's options (`samples` 0: `default_samples`).
+DiffusionPlannerConfig diffusion_config_from(const PlannerOptions& options,
+                                             std::int64_t default_samples = 1);
+/// The weights a diffusion planner plans with under these options: the checkpoint option, or
+/// default_checkpoint().
+std::string diffusion_checkpoint(const PlannerOptions& options);
+
 /// One plan in the world frame.
 struct DiffusionPlan {
   sim::PlanStatus status = sim::PlanStatus::kOk;

@@ -5,6 +5,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -28,10 +29,23 @@ struct PlannerOptions {
   bool use_speed_limits = true;  ///< diffusion planner: false masks lane speed limits
 };
 
-/// "log-replay", "constant-velocity", "idm", "pdm-closed" (and the learned planners once
-/// built). Throws dplan::ConfigError for an unknown name, listing the known ones.
+/// "log-replay", "constant-velocity", "idm", and what the modules of this build add
+/// ("pdm-closed", "diffusion", "diffusion-refine"). Throws dplan::ConfigError for an unknown
+/// name, listing the known ones.
 std::unique_ptr<sim::Planner> make_planner(const std::string& name, const PlannerOptions& options);
 std::vector<std::string> planner_names();
+
+/// How a module contributes planners: each planner module has a function
+/// `std::vector<PlannerFactory> <module>_planner_factories()` that its CMakeLists.txt names
+/// with dplan_planner_module(); the registry calls every one of them once (the generated
+/// dplan/planners/modules.inc), so the registry knows no module by name.
+struct PlannerFactory {
+  std::string name;
+  int order = 0;  ///< position in planner_names()
+  std::function<std::unique_ptr<sim::Planner>(const PlannerOptions&)> make;
+  /// The weights it plans with under these options (learned planners only).
+  std::function<std::string(const PlannerOptions&)> checkpoint;
+};
 
 /// The weights a learned planner of this name plans with under these options: the
 /// checkpoint option, or the shipped model it falls back to; "" for planners without weights.
