@@ -188,7 +188,7 @@ sim::PlannerOutput PythonPlanner::compute_impl(const sim::PlannerInput& input) {
       reason = std::string("trajectory: ") + e.what();
     }
   }
-  out.trajectory = planners::braking_trajectory(input.ego());
+  out.trajectory = sim::braking_trajectory(input.ego());
   out.status = sim::PlanStatus::kFallback;
   out.message = reason;
   return out;

@@ -70,7 +70,7 @@ sim::PlannerOutput DiffusionRefinePlanner::compute_impl(const sim::PlannerInput&
     plan.message = std::string("features: ") + e.what();
   }
   if (plan.status != sim::PlanStatus::kOk) {
-    out.trajectory = braking_trajectory(now);
+    out.trajectory = sim::braking_trajectory(now);
     out.status = plan.status;
     out.message = plan.message;
     return out;
@@ -100,7 +100,7 @@ sim::PlannerOutput DiffusionRefinePlanner::compute_impl(const sim::PlannerInput&
     // Not a failure: the unrefined sample is driven (PDM had nothing to judge by).
     if (last_scores_.empty()) out.message = "diffusion-refine: unscored (" + why + ")";
   } catch (const std::exception& e) {
-    out.trajectory = braking_trajectory(now);
+    out.trajectory = sim::braking_trajectory(now);
     out.status = sim::PlanStatus::kFallback;
     out.message = std::string("trajectory: ") + e.what();
   }

@@ -75,4 +75,35 @@ EgoDynamicState Trajectory::at(std::int64_t time_us) const {
   return out;
 }
 
+Trajectory braking_trajectory(const EgoDynamicState& now, double horizon_s, double decel_mps2,
+                              double dt_s) {
+  std::vector<EgoDynamicState> states;
+  EgoDynamicState start = now;
+  if (!std::isfinite(start.rear_axle.x) || !std::isfinite(start.rear_axle.y) ||
+      !std::isfinite(start.rear_axle.heading)) {
+    start.rear_axle = {0.0, 0.0, 0.0};
+  }
+  double v = std::isfinite(now.v_lon) ? std::clamp(now.v_lon, 0.0, 70.0) : 0.0;
+  start.v_lon = v;
+  start.v_lat = start.a_lat = start.steering_angle = start.steering_rate = 0.0;
+  start.yaw_rate = start.yaw_accel = 0.0;
+  start.a_lon = v > 0.0 ? -decel_mps2 : 0.0;
+  states.push_back(start);
+  const auto n = static_cast<int>(std::lround(horizon_s / dt_s));
+  const auto step_us = static_cast<std::int64_t>(std::llround(dt_s * 1e6));
+  double s = 0.0;
+  for (int i = 1; i <= n; ++i) {
+    const double v_next = std::max(0.0, v - decel_mps2 * dt_s);
+    s += 0.5 * (v + v_next) * dt_s;
+    v = v_next;
+    EgoDynamicState st = start;
+    st.time_us = start.time_us + i * step_us;
+    st.rear_axle = start.rear_axle.advanced(s);
+    st.v_lon = v;
+    st.a_lon = v > 0.0 ? -decel_mps2 : 0.0;
+    states.push_back(st);
+  }
+  return Trajectory(std::move(states));
+}
+
 }  // namespace dplan::sim

@@ -25,31 +25,6 @@ void SimulationConfig::validate() const {
   }
 }
 
-namespace {
-
-// Straight-line braking from the current state (used when a planner gives no usable plan).
-Trajectory stopping_trajectory(const EgoDynamicState& ego, double horizon_s = 8.0,
-                               double decel = 3.0) {
-  std::vector<EgoDynamicState> states;
-  double v = std::max(0.0, ego.v_lon);
-  double s = 0.0;
-  const int steps = static_cast<int>(std::round(horizon_s / 0.1));
-  for (int k = 0; k <= steps; ++k) {
-    EgoDynamicState st;
-    st.time_us = ego.time_us + static_cast<std::int64_t>(k) * 100000;
-    st.rear_axle = ego.rear_axle.advanced(s);
-    st.v_lon = v;
-    st.a_lon = v > 0.0 ? -decel : 0.0;
-    states.push_back(st);
-    const double v_next = std::max(0.0, v - decel * 0.1);
-    s += 0.05 * (v + v_next);
-    v = v_next;
-  }
-  return Trajectory(std::move(states));
-}
-
-}  // namespace
-
 bool usable_log_state(const scenario::EgoState& s) {
   return s.valid && std::isfinite(s.x) && std::isfinite(s.y) && std::isfinite(s.heading) &&
          std::isfinite(s.v_lon) && std::isfinite(s.v_lat) && std::isfinite(s.a_lon) &&
@@ -164,7 +139,7 @@ SimulationHistory simulate(const scenario::Scenario& sc, Planner& planner,
     if (out.status != PlanStatus::kFailed) {
       previous = out.trajectory;
     } else if (!previous) {
-      previous = stopping_trajectory(ego);
+      previous = braking_trajectory(ego);
     }
     follow = &*previous;
     if (cfg.record_plans) h.plans.push_back(std::move(out));

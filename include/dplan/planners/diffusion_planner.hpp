@@ -85,10 +85,6 @@ sim::Trajectory trajectory_from_poses(const std::vector<geometry::Pose2>& poses,
                                       const std::vector<sim::EgoDynamicState>& history,
                                       double dt_s = 0.1);
 
-/// A braking trajectory along the current heading (3 m/s^2 to a stop), 8 s at 0.1 s.
-sim::Trajectory braking_trajectory(const sim::EgoDynamicState& now, double horizon_s = 8.0,
-                                   double decel_mps2 = 3.0, double dt_s = 0.1);
-
 class DiffusionPlanner final : public sim::Planner {
  public:
   explicit DiffusionPlanner(DiffusionPlannerConfig config);

@@ -68,4 +68,10 @@ class Trajectory {
   std::vector<double> unwrapped_heading_;
 };
 
+/// Braking in a straight line along the current heading at `decel_mps2` to a stop, `horizon_s`
+/// at `dt_s` (speed clamped to [0, 70] m/s; a non-finite state brakes from the origin): what
+/// the simulator drives when a plan fails, and the planners' fallback.
+Trajectory braking_trajectory(const EgoDynamicState& now, double horizon_s = 8.0,
+                              double decel_mps2 = 3.0, double dt_s = 0.1);
+
 }  // namespace dplan::sim

@@ -78,22 +78,6 @@ TEST(TrajectoryFromPoses, ConstantSpeedAlongARotatedLineGivesBodyFrameSpeed) {
   }
 }
 
-TEST(BrakingTrajectory, StopsAlongTheHeadingAndStaysFinite) {
-  sim::EgoDynamicState now;
-  now.time_us = 500'000;
-  now.rear_axle = {1.0, 2.0, M_PI / 2};
-  now.v_lon = 9.0;
-  const sim::Trajectory t = braking_trajectory(now);
-  ASSERT_EQ(t.size(), 81u);
-  EXPECT_TRUE(finite(t));
-  EXPECT_DOUBLE_EQ(t.states().back().v_lon, 0.0);
-  EXPECT_NEAR(t.states().back().rear_axle.x, 1.0, 1e-9);
-  EXPECT_NEAR(t.states().back().rear_axle.y, 2.0 + 81.0 / 6.0, 1e-6);  // v^2 / 2a = 13.5 m
-  now.v_lon = std::nan("");
-  now.rear_axle.x = std::numeric_limits<double>::infinity();
-  EXPECT_TRUE(finite(braking_trajectory(now)));
-}
-
 class DiffusionPlannerTest : public ::testing::Test {
  protected:
   void SetUp() override { checkpoint_ = make_checkpoint(dir_.path()); }

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 
 #include "dplan/core/error.hpp"
 #include "dplan/planners/idm_planner.hpp"
@@ -40,6 +41,56 @@ scenario::Scenario long_scenario() {
   }
   sc.current_step = 20;
   return sc;
+}
+
+TEST(BrakingTrajectory, StopsAlongTheHeadingAndStaysFinite) {
+  EgoDynamicState now;
+  now.time_us = 500'000;
+  now.rear_axle = {1.0, 2.0, M_PI / 2};
+  now.v_lon = 9.0;
+  const Trajectory t = braking_trajectory(now);
+  ASSERT_EQ(t.size(), 81u);
+  EXPECT_DOUBLE_EQ(t.states().back().v_lon, 0.0);
+  EXPECT_NEAR(t.states().back().rear_axle.x, 1.0, 1e-9);
+  EXPECT_NEAR(t.states().back().rear_axle.y, 2.0 + 81.0 / 6.0, 1e-6);  // v^2 / 2a = 13.5 m
+  now.v_lon = std::nan("");
+  now.rear_axle.x = std::numeric_limits<double>::infinity();
+  for (const auto& s : braking_trajectory(now).states()) {
+    EXPECT_TRUE(std::isfinite(s.rear_axle.x) && std::isfinite(s.rear_axle.y) &&
+                std::isfinite(s.v_lon));
+  }
+}
+
+// The simulator's own straight-line stop before it shared the planners' braking trajectory
+// integrated s += 0.05 (v + v'); 0.5 (v + v') 0.1 rounds to the same double (0.05 is 0.1 / 2
+// in binary too), so every fallback the simulator drives is bit for bit what it was.
+TEST(BrakingTrajectory, EqualsTheSimulatorsFormerStopBitForBit) {
+  for (const double v0 : {0.0, 0.3, 4.2, 9.0, 13.89, 29.7}) {
+    EgoDynamicState now;
+    now.time_us = 1'200'000;
+    now.rear_axle = {664512.31, 3997045.87, -2.4};
+    now.v_lon = v0;
+    now.v_lat = 0.4;
+    now.steering_angle = 0.1;
+    const Trajectory t = braking_trajectory(now);
+    double v = v0, s = 0.0;
+    ASSERT_EQ(t.size(), 81u);
+    for (int k = 0; k <= 80; ++k) {
+      const EgoDynamicState& st = t.states()[static_cast<std::size_t>(k)];
+      const geometry::Pose2 p = now.rear_axle.advanced(s);
+      EXPECT_EQ(st.time_us, now.time_us + k * 100000);
+      EXPECT_EQ(st.rear_axle.x, p.x) << v0 << " " << k;
+      EXPECT_EQ(st.rear_axle.y, p.y) << v0 << " " << k;
+      EXPECT_EQ(st.rear_axle.heading, p.heading);
+      EXPECT_EQ(st.v_lon, v);
+      EXPECT_EQ(st.a_lon, v > 0.0 ? -3.0 : 0.0);
+      EXPECT_EQ(st.v_lat, 0.0);
+      EXPECT_EQ(st.steering_angle, 0.0);
+      const double v_next = std::max(0.0, v - 3.0 * 0.1);
+      s += 0.05 * (v + v_next);
+      v = v_next;
+    }
+  }
 }
 
 TEST(Simulator, LogReplayFollowsTheLogAndRecordsNuplansHistory) {
