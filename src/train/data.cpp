@@ -12,6 +12,7 @@
 #include "dplan/features/dataset.hpp"
 #include "dplan/features/feature_builder.hpp"
 #include "dplan/features/feature_input.hpp"
+#include "dplan/features/tensors.hpp"
 #include "dplan/io/npz.hpp"
 #include "dplan/scenario/store.hpp"
 
@@ -66,36 +67,6 @@ class NpzSource final : public SampleSource {
  private:
   std::shared_ptr<const std::vector<fs::path>> files_;
 };
-
-torch::Tensor stack_floats(const std::vector<features::FeatureSample>& ss,
-                           const std::vector<float> features::FeatureSample::*field,
-                           std::vector<int64_t> shape) {
-  std::vector<int64_t> full{static_cast<int64_t>(ss.size())};
-  full.insert(full.end(), shape.begin(), shape.end());
-  auto out = torch::empty(full, torch::kFloat32);
-  const int64_t per = std::accumulate(shape.begin(), shape.end(), int64_t{1}, std::multiplies<>());
-  auto* dst = out.data_ptr<float>();
-  for (std::size_t i = 0; i < ss.size(); ++i) {
-    const auto& src = ss[i].*field;
-    if (static_cast<int64_t>(src.size()) != per) throw Error("collate: inconsistent feature sizes");
-    std::copy(src.begin(), src.end(), dst + static_cast<int64_t>(i) * per);
-  }
-  return out;
-}
-
-torch::Tensor stack_masks(const std::vector<features::FeatureSample>& ss,
-                          const std::vector<std::uint8_t> features::FeatureSample::*field,
-                          int64_t rows) {
-  auto out = torch::empty({static_cast<int64_t>(ss.size()), rows, 1}, torch::kBool);
-  bool* dst = out.data_ptr<bool>();
-  for (std::size_t i = 0; i < ss.size(); ++i) {
-    const auto& src = ss[i].*field;
-    if (static_cast<int64_t>(src.size()) != rows) throw Error("collate: inconsistent mask sizes");
-    for (int64_t k = 0; k < rows; ++k)
-      dst[static_cast<int64_t>(i) * rows + k] = src[static_cast<std::size_t>(k)] != 0;
-  }
-  return out;
-}
 
 }  // namespace
 
@@ -160,33 +131,10 @@ std::function<std::unique_ptr<SampleSource>()> open_sample_source(const std::str
 }
 
 TensorMap collate(const std::vector<features::FeatureSample>& ss) {
-  if (ss.empty()) throw Error("collate: no samples");
-  const auto& d = ss.front().dims;
-  for (const auto& s : ss) {
-    if (s.dims != d) throw Error("collate: samples of different sizes");
-    if (!s.has_future()) throw Error("collate: a sample has no future");
-  }
-  const auto a = static_cast<int64_t>(d.agent_num);
-  const auto t = static_cast<int64_t>(d.time_len);
-  const auto l = static_cast<int64_t>(d.lane_num);
-  const auto p = static_cast<int64_t>(d.lane_len);
-  const auto r = static_cast<int64_t>(d.route_num);
-  const auto f = static_cast<int64_t>(d.future_len);
-  using S = features::FeatureSample;
-  TensorMap m;
-  m["ego_current_state"] = stack_floats(ss, &S::ego_current_state, {10});
-  m["neighbor_agents_past"] = stack_floats(ss, &S::neighbor_agents_past, {a, t, 11});
-  m["static_objects"] =
-      stack_floats(ss, &S::static_objects, {static_cast<int64_t>(d.static_num), 10});
-  m["lanes"] = stack_floats(ss, &S::lanes, {l, p, 12});
-  m["lanes_speed_limit"] = stack_floats(ss, &S::lanes_speed_limit, {l, 1});
-  m["lanes_has_speed_limit"] = stack_masks(ss, &S::lanes_has_speed_limit, l);
-  m["route_lanes"] = stack_floats(ss, &S::route_lanes, {r, p, 12});
-  m["route_lanes_speed_limit"] = stack_floats(ss, &S::route_lanes_speed_limit, {r, 1});
-  m["route_lanes_has_speed_limit"] = stack_masks(ss, &S::route_lanes_has_speed_limit, r);
-  m["ego_agent_future"] = stack_floats(ss, &S::ego_agent_future, {f, 3});
-  m["neighbor_agents_future"] = stack_floats(ss, &S::neighbor_agents_future, {a, f, 3});
-  return m;
+  std::vector<const features::FeatureSample*> ptrs;
+  ptrs.reserve(ss.size());
+  for (const auto& s : ss) ptrs.push_back(&s);
+  return features::stack_samples(ptrs, /*with_futures=*/true);
 }
 
 std::vector<std::size_t> epoch_order(std::size_t n, std::uint64_t seed, std::int64_t epoch) {

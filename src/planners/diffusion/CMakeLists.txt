@@ -3,7 +3,7 @@ if(TARGET dplan_model AND TARGET dplan_features)
   dplan_library(dplan_diffusion_planner
     SOURCES diffusion_planner.cpp plan_json.cpp factories.cpp
     PUBLIC_DEPS dplan_sim dplan_features nlohmann_json::nlohmann_json
-    PRIVATE_DEPS dplan_model dplan_metrics torch)
+    PRIVATE_DEPS dplan_model dplan_metrics dplan_feature_tensors torch)
   target_precompile_headers(dplan_diffusion_planner PRIVATE <torch/torch.h>)
   target_compile_definitions(dplan_diffusion_planner PRIVATE
     DPLAN_DEFAULT_MODEL="${PROJECT_SOURCE_DIR}/models/dplan-world.dpt")

@@ -13,6 +13,7 @@
 #include "dplan/core/error.hpp"
 #include "dplan/features/feature_builder.hpp"
 #include "dplan/features/sim_adapter.hpp"
+#include "dplan/features/tensors.hpp"
 #include "dplan/metrics/savgol.hpp"
 #include "dplan/model/checkpoint.hpp"
 #include "dplan/model/inference.hpp"
@@ -49,38 +50,6 @@ class ThreadScope {
   int before_;
   bool changed_ = false;
 };
-
-torch::Tensor floats(const std::vector<float>& v, std::vector<int64_t> shape) {
-  std::vector<int64_t> full{1};
-  full.insert(full.end(), shape.begin(), shape.end());
-  return torch::from_blob(const_cast<float*>(v.data()), full, torch::kFloat32).clone();
-}
-
-torch::Tensor masks(const std::vector<std::uint8_t>& v, int64_t rows) {
-  return torch::from_blob(const_cast<std::uint8_t*>(v.data()), {1, rows, 1}, torch::kUInt8)
-      .to(torch::kBool);
-}
-
-// One sample -> raw model inputs, B = 1 (metres, ego frame).
-model::ModelInputs to_inputs(const features::FeatureSample& s) {
-  const auto& d = s.dims;
-  const auto a = static_cast<int64_t>(d.agent_num);
-  const auto l = static_cast<int64_t>(d.lane_num);
-  const auto p = static_cast<int64_t>(d.lane_len);
-  const auto r = static_cast<int64_t>(d.route_num);
-  model::ModelInputs in;
-  in.ego_current_state = floats(s.ego_current_state, {10});
-  in.neighbor_agents_past =
-      floats(s.neighbor_agents_past, {a, static_cast<int64_t>(d.time_len), 11});
-  in.static_objects = floats(s.static_objects, {static_cast<int64_t>(d.static_num), 10});
-  in.lanes = floats(s.lanes, {l, p, 12});
-  in.lanes_speed_limit = floats(s.lanes_speed_limit, {l, 1});
-  in.lanes_has_speed_limit = masks(s.lanes_has_speed_limit, l);
-  in.route_lanes = floats(s.route_lanes, {r, p, 12});
-  in.route_lanes_speed_limit = floats(s.route_lanes_speed_limit, {r, 1});
-  in.route_lanes_has_speed_limit = masks(s.route_lanes_has_speed_limit, r);
-  return in;
-}
 
 bool finite_pose(const geometry::Pose2& p) {
   return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.heading);
@@ -247,7 +216,8 @@ DiffusionPlan DiffusionPlanner::plan_sample(const features::FeatureSample& sampl
   DiffusionPlan out;
   try {
     if (!finite_pose(sample.ego_pose)) throw Error("the sample has no ego pose");
-    model::ModelInputs raw = to_inputs(sample);
+    model::ModelInputs raw =
+        model::ModelInputs::from_map(features::stack_samples({&sample}, /*with_futures=*/false));
     if (!config_.use_route) {
       raw.route_lanes.zero_();
       raw.route_lanes_speed_limit.zero_();
