@@ -42,7 +42,8 @@ dplan_library(dplan_npz
 
 dplan_library(dplan_io
   SOURCES io/json_reader.cpp io/lane_inference.cpp io/ego_kinematics.cpp io/scene_assembly.cpp io/womd_importer.cpp
-          io/scenarionet_importer.cpp io/nuplan_importer.cpp io/importer.cpp
+          io/scenarionet_importer.cpp io/importer.cpp io/nuplan/log_db.cpp io/nuplan/gpkg_map.cpp
+          io/nuplan/map_locator.cpp io/nuplan/assembly.cpp io/nuplan/importer.cpp
   PUBLIC_DEPS dplan_scenario dplan_npz
   PRIVATE_DEPS Boost::headers nlohmann_json::nlohmann_json GDAL::GDAL SQLite::SQLite3 OpenSSL::Crypto)
 
