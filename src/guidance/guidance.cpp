@@ -185,7 +185,8 @@ model::GuidanceFn Guidance::hook(GuidanceScene scene,
       // Energies with a Gauss-Newton step take min(1, f) of it, f = weight * scale * sigma^2 /
       // alpha the factor the shift applies to their gradient (a full step at most: beyond it
       // the step overshoots the bound). See EnergyInput::newton_metric.
-      const auto std_sq = s.state->std(x0n.size(1), x0n.options())[0][0].slice(0, 0, 2).pow(2);
+      // [T, 2]: per point, as a per-step model scales its points (the official: one scale).
+      const auto std_sq = s.state->ego_position_scale(in.ego.size(1), x0n.options()).pow(2);
       torch::Tensor e = torch::zeros({rows}, x0n.options());
       std::optional<EnergyInput> paced;  // acceleration-space gradient for pace energies
       for (const auto* t : ts) {
@@ -229,8 +230,10 @@ model::GuidanceFn Guidance::hook(GuidanceScene scene,
     torch::NoGradGuard no_grad;
     auto shift = net_shift + st_shift;
     shift.select(2, 0).zero_();  // the current states are re-imposed anyway
-    auto std = s.state->std(shift.size(1), shift.options()).unsqueeze(0);  // [1, P', 1, 4]
-    auto shift_m = (shift * std).slice(-1, 0, 2).pow(2).sum(-1).sqrt();    // [R, P', 81]
+    // [1, P', 81, 2] metres per normalized unit, per point for a per-step model.
+    const auto scale_m =
+        s.state->position_scale(shift.size(1), shift.size(2), shift.options()).unsqueeze(0);
+    auto shift_m = (shift.slice(-1, 0, 2) * scale_m).pow(2).sum(-1).sqrt();  // [R, P', 81]
     if (max_shift > 0.0) {
       auto clip = (max_shift / shift_m.clamp_min(1e-12)).clamp_max(1.0).unsqueeze(-1);
       shift = shift * clip;

@@ -139,6 +139,19 @@ torch::Tensor step_scale(std::int64_t first, std::int64_t t, const torch::Tensor
 
 }  // namespace
 
+torch::Tensor StateNormalizer::position_scale(std::int64_t agents, std::int64_t t,
+                                              const torch::TensorOptions& o) const {
+  const auto sd = std(agents, o).slice(-1, 0, 2);  // [P, 1, 2]
+  if (!per_step || t < 2) return sd.expand({agents, t, 2});
+  const auto future = sd * step_scale(1, t - 1, o)[0].slice(-1, 0, 2);  // [P, T - 1, 2]
+  return torch::cat({sd, future}, 1);
+}
+
+torch::Tensor StateNormalizer::ego_position_scale(std::int64_t t,
+                                                  const torch::TensorOptions& o) const {
+  return position_scale(1, t + 1, o)[0].slice(0, 1);
+}
+
 torch::Tensor StateNormalizer::apply(const torch::Tensor& x) const {
   TORCH_CHECK(x.dim() == 4 && x.size(3) == 4, "StateNormalizer: expected [B, P, T, 4], got ",
               x.sizes());

@@ -55,12 +55,12 @@ struct EnergyInput {
   const GuidanceScene* scene = nullptr;
   /// Diffusion time of the estimate the plan comes from (0 for a final sample).
   double t = 0.0;
-  /// Set by guidance: [2] per-metre divisors of x and y. Energies with a Gauss-Newton step
-  /// (comfort) then keep their value but hand back -step / newton_metric as their gradient
-  /// with respect to the positions; guidance sets it to std^2 f / min(1, f) (std: the ego
-  /// plan's x, y standard deviations of the normalized space; f = weight * scale * sigma^2 /
-  /// alpha, the factor of its shift), so the shift is min(1, f) times the step in metres.
-  /// Undefined: every energy gives its true gradient.
+  /// Set by guidance: [T, 2] per-metre divisors of x and y at each future point. Energies with a
+  /// Gauss-Newton step (comfort) then keep their value but hand back -step / newton_metric as their
+  /// gradient with respect to the positions; guidance sets it to std^2 f / min(1, f) (std: metres
+  /// per normalized unit of the ego plan's x, y at each point, StateNormalizer::ego_position_scale;
+  /// f = weight * scale * sigma^2 / alpha, the factor of its shift), so the shift is min(1, f)
+  /// times the step in metres. Undefined: every energy gives its true gradient.
   torch::Tensor newton_metric = {};
 };
 

@@ -63,6 +63,13 @@ class StateNormalizer {
   /// [P, 1, 4] mean and std for P agent rows (row 0 ego).
   torch::Tensor mean(std::int64_t agents, const torch::TensorOptions& options) const;
   torch::Tensor std(std::int64_t agents, const torch::TensorOptions& options) const;
+  /// [P, T, 2] metres per normalized unit of x and y for P agent rows at sequence index 0 (the
+  /// current state) .. T - 1: the std, times s_k at future point k with per_step (what a shift
+  /// of the normalized sequence moves each point by).
+  torch::Tensor position_scale(std::int64_t agents, std::int64_t t,
+                               const torch::TensorOptions& options) const;
+  /// [T, 2] the ego row's position_scale at future points 1 .. T.
+  torch::Tensor ego_position_scale(std::int64_t t, const torch::TensorOptions& options) const;
 };
 
 struct Normalization {

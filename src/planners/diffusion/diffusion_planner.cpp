@@ -175,11 +175,6 @@ void DiffusionPlanner::set_guidance(const std::vector<std::string>& specs, doubl
                                     const std::string& mode) {
 #ifdef DPLAN_HAVE_GUIDANCE
   std::unique_ptr<guidance::Guidance> g;
-  if (!specs.empty() && impl_->checkpoint.normalization.state.per_step) {
-    // The energies' step sizes assume one position scale over the whole horizon.
-    throw ConfigError(config_.checkpoint, "normalization.state_per_step",
-                      "guidance does not support a model with per-step output normalisation");
-  }
   if (!specs.empty()) {
     g = std::make_unique<guidance::Guidance>(
         guidance::GuidanceConfig::from_specs(specs, scale, mode));

@@ -282,8 +282,8 @@ TEST_F(DiffusionPlannerTest, GuidanceLowersItsEnergyAndNeedsTheMapForTheDrivable
 }
 
 // A model with per-step output normalisation plans (its first points at the agents' current
-// states) but refuses guidance, whose step sizes assume the official single position scale.
-TEST_F(DiffusionPlannerTest, APerStepModelPlansFromTheCurrentStatesAndRefusesGuidance) {
+// states), guided too: guidance reads each point on its own scale.
+TEST_F(DiffusionPlannerTest, APerStepModelPlansFromTheCurrentStatesGuidedOrNot) {
   model::Checkpoint ck = model::load_checkpoint(checkpoint_);
   ck.normalization.state.per_step = true;
   const fs::path per_step = dir_.path() / "per-step.dpt";
@@ -306,9 +306,32 @@ TEST_F(DiffusionPlannerTest, APerStepModelPlansFromTheCurrentStatesAndRefusesGui
     return std::hypot(d.ego.front().x - sample.ego_pose.x, d.ego.front().y - sample.ego_pose.y);
   };
   EXPECT_LT(from_ego(p), from_ego(o));
-  c.guide = {"collision"};
-  EXPECT_THROW(DiffusionPlanner{c}, ConfigError);
-  EXPECT_THROW(planner.set_guidance({"comfort"}), ConfigError);
+  planner.set_guidance({"collision", "comfort"});
+  const DiffusionPlan g = planner.plan_sample(sample, 3'000'000, &sc.map);
+  ASSERT_EQ(g.status, sim::PlanStatus::kOk) << g.message;
+  EXPECT_EQ(g.energies.size(), 2u);
+}
+
+// Guidance's Gauss-Newton metric: one scale for the official normalisation, the per-step
+// scale s_k = max(k / 80, 1 / 16) of each point otherwise.
+TEST(StateNormalizer, EgoPositionScalePerPoint) {
+  model::StateNormalizer n = model::Normalization::official().state;
+  const auto o = torch::TensorOptions().dtype(torch::kFloat32);
+  const auto official = n.ego_position_scale(80, o);
+  ASSERT_EQ(official.sizes(), (torch::IntArrayRef{80, 2}));
+  EXPECT_FLOAT_EQ(official[0][0].item<float>(), static_cast<float>(n.ego.std[0]));
+  EXPECT_FLOAT_EQ(official[79][1].item<float>(), static_cast<float>(n.ego.std[1]));
+  n.per_step = true;
+  const auto per_step = n.ego_position_scale(80, o);
+  EXPECT_FLOAT_EQ(per_step[0][0].item<float>(), static_cast<float>(n.ego.std[0]) / 16.0f);
+  EXPECT_FLOAT_EQ(per_step[39][1].item<float>(), static_cast<float>(n.ego.std[1]) * 0.5f);
+  EXPECT_FLOAT_EQ(per_step[79][0].item<float>(), static_cast<float>(n.ego.std[0]));
+  // The whole sequence, neighbours too: index 0 (the current state) keeps the official scale.
+  const auto all = n.position_scale(11, 81, o);
+  ASSERT_EQ(all.sizes(), (torch::IntArrayRef{11, 81, 2}));
+  EXPECT_FLOAT_EQ(all[3][0][0].item<float>(), static_cast<float>(n.neighbor.std[0]));
+  EXPECT_FLOAT_EQ(all[3][80][0].item<float>(), static_cast<float>(n.neighbor.std[0]));
+  EXPECT_FLOAT_EQ(all[3][1][1].item<float>(), static_cast<float>(n.neighbor.std[1]) / 16.0f);
 }
 #endif
 
