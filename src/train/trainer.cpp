@@ -130,6 +130,174 @@ void truncate_metrics(const fs::path& log, std::int64_t step) {
   write_file_atomic(log, kept);
 }
 
+// Rank 0: the run directory for a new run or a resume (whose config must match but for its
+// length), and config.json.
+void prepare_run_dir(const TrainConfig& cfg, const fs::path& run, bool resume) {
+  const fs::path state_path = run / "checkpoints" / "state.pt";
+  const fs::path config_path = run / "config.json";
+  fs::create_directories(run / "checkpoints");
+  if (resume) {
+    if (!fs::exists(state_path))
+      throw DataError(state_path.string(), "", "nothing to resume: no training state");
+    std::ifstream in(config_path);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    const TrainConfig saved = TrainConfig::from_json(ss.str(), config_path.string());
+    // How long to train may change (extending a run); nothing that changes the arithmetic may.
+    json a = json::parse(saved.to_json()), b = json::parse(cfg.to_json());
+    for (const char* k : {"max_steps", "epochs"}) {
+      a.erase(k);
+      b.erase(k);
+    }
+    if (a != b) {
+      throw ConfigError(config_path.string(), "",
+                        "--resume with a different config than the run's config.json");
+    }
+  } else if (fs::exists(state_path)) {
+    throw ConfigError(run.string(), "",
+                      "the run directory already holds a training run (use --resume)");
+  }
+  write_file_atomic(config_path, cfg.to_json() + "\n");  // a resume records its new length
+}
+
+// The network: seeded weights, or the init_weights of a new run (a resume loads its state).
+model::DiffusionPlanner make_network(const TrainConfig& cfg, const model::ModelConfig& mcfg,
+                                     bool resume) {
+  model::DiffusionPlanner net(mcfg, cfg.seed);
+  if (!cfg.init_weights.empty() && !resume) {
+    const model::Checkpoint init = model::load_checkpoint(cfg.init_weights);
+    if (!(init.config == mcfg))
+      throw ConfigError(cfg.init_weights, "config",
+                        "the checkpoint's model config differs from the run's (" + cfg.model + ")");
+    model::load_state_dict(*net, init.inference_weights(), cfg.init_weights);
+  }
+  return net;
+}
+
+// RUN/model.dpt: the EMA weights (the training weights without EMA) with the run's metadata.
+void save_model(const fs::path& path, const TrainConfig& cfg, const model::ModelConfig& mcfg,
+                const model::Normalization& norm, model::DiffusionPlanner& net, const ModelEma* ema,
+                const RunState& st) {
+  model::DiffusionPlanner ema_model(mcfg, 0);
+  if (ema) {
+    ema->copy_to(*ema_model);
+  } else {
+    model::load_state_dict(*ema_model, model::state_dict(*net), "training");
+  }
+  auto ck = model::Checkpoint::from_model(net, norm, &ema_model);
+  ck.metadata["train_config"] = cfg.name;
+  ck.metadata["step"] = std::to_string(st.step);
+  ck.metadata["epoch"] = std::to_string(st.epoch);
+  model::save_checkpoint(ck, path);
+}
+
+// The validation loss with the EMA weights (the training weights without EMA) and fixed noise
+// (epoch -1 draws: every epoch sees the same).
+double validation_loss(const TrainConfig& cfg, const model::ModelConfig& mcfg,
+                       const model::Normalization& norm, model::DiffusionPlanner& net,
+                       const ModelEma* ema,
+                       const std::function<std::unique_ptr<SampleSource>()>& val_source,
+                       const torch::Device& device) {
+  model::DiffusionPlanner eval(mcfg, 0);
+  if (ema) {
+    ema->copy_to(*eval);
+  } else {
+    model::load_state_dict(*eval, model::state_dict(*net), "training");
+  }
+  eval->to(device);
+  eval->eval();
+  torch::NoGradGuard no_grad;
+  auto src = val_source();
+  const std::size_t n = std::min(src->size(), cfg.max_val_samples);
+  double sum = 0.0;
+  std::size_t batches = 0;
+  const std::size_t vb = static_cast<std::size_t>(std::min(cfg.batch_size, 32));
+  for (std::size_t i = 0; i + vb <= std::max(n, vb) && i < n; i += vb) {
+    std::vector<features::FeatureSample> ss;
+    std::vector<std::size_t> ids;
+    for (std::size_t k = i; k < std::min(n, i + vb); ++k) {
+      ss.push_back(src->get(k));
+      ids.push_back(k);
+    }
+    TensorMap vbatch = collate(ss);
+    recenter(vbatch);
+    // Fixed draws (epoch -1): the validation loss of every epoch sees the same noise.
+    const SampleDraws vd = draw(ids, cfg.seed + 1, -1, mcfg.predicted_agents(), mcfg.future_len);
+    sum += batch_loss(eval, norm, std::move(vbatch), device, vd, cfg.alpha_planning)
+               .loss.item<double>();
+    ++batches;
+  }
+  return batches > 0 ? sum / static_cast<double>(batches) : std::nan("");
+}
+
+// The training samples and, when the split has any, the validation samples.
+struct TrainData {
+  std::function<std::unique_ptr<SampleSource>()> train, val;
+  std::size_t n_train = 0;
+};
+
+TrainData open_data(const TrainConfig& cfg, bool report) {
+  TrainData d;
+  SourceOptions so;
+  so.split = cfg.split;
+  so.stride_steps = cfg.stride_steps;
+  so.max_scenarios = cfg.max_scenarios;
+  d.train = open_sample_source(cfg.data, so);
+  d.n_train = d.train()->size();
+  SourceOptions vo = so;
+  vo.split = cfg.val_split;
+  const std::string vdata = cfg.val_data.empty() ? cfg.data : cfg.val_data;
+  try {
+    d.val = open_sample_source(vdata, vo);
+  } catch (const DataError& e) {
+    if (report) std::fprintf(stderr, "train: no validation data (%s)\n", e.what());
+  }
+  return d;
+}
+
+// One optimiser step on a batch: augmentation, the loss (the neighbour term weighted by this
+// rank's share of the valid neighbour points when distributed), backward, the all-reduce, the
+// clip, AdamW and the EMA.
+struct StepResult {
+  diffusion::LossTerms terms;
+  double grad_norm = 0.0;
+};
+
+StepResult optimisation_step(const TrainConfig& cfg, const model::ModelConfig& mcfg,
+                             const model::Normalization& norm, model::DiffusionPlanner& net,
+                             ModelEma* ema, torch::optim::AdamW& opt, DistributedContext& dist,
+                             const torch::Device& device, Batch& batch, int epoch) {
+  const SampleDraws draws =
+      draw(batch.indices, cfg.seed, epoch, mcfg.predicted_agents(), mcfg.future_len);
+  augment_and_recenter(batch.tensors, cfg.augmentation, draws.coin, draws.uniform);
+  // Valid neighbour future points of this rank's share: the neighbour loss is a mean over
+  // them, so ranks weight theirs by their share of the global count and the all-reduced
+  // gradient is that of one process on the whole global batch.
+  const auto nb_valid = batch.tensors.at("neighbor_agents_future")
+                            .narrow(1, 0, mcfg.predicted_neighbor_num)
+                            .ne(0)
+                            .any(-1)
+                            .sum()
+                            .item<double>();
+  StepResult out;
+  out.terms = batch_loss(net, norm, std::move(batch.tensors), device, draws, cfg.alpha_planning);
+  torch::Tensor objective = out.terms.loss;
+  if (dist.distributed()) {
+    const double global = dist.average(nb_valid) * dist.world_size();
+    const double w = global > 0.0 ? nb_valid * dist.world_size() / global : 0.0;
+    objective =
+        out.terms.neighbor_prediction_loss * w + cfg.alpha_planning * out.terms.ego_planning_loss;
+  }
+  opt.zero_grad();
+  objective.backward();
+  dist.average_gradients(net->parameters());
+  if (cfg.grad_clip > 0.0)
+    out.grad_norm = torch::nn::utils::clip_grad_norm_(net->parameters(), cfg.grad_clip);
+  opt.step();
+  if (ema) ema->update(*net);
+  return out;
+}
+
 }  // namespace
 
 TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const TrainHooks& hooks) {
@@ -147,45 +315,14 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
   const fs::path state_path = run / "checkpoints" / "state.pt";
   const fs::path config_path = run / "config.json";
   const fs::path metrics_path = run / "metrics.jsonl";
-  if (dist.is_main()) {
-    fs::create_directories(run / "checkpoints");
-    if (resume) {
-      if (!fs::exists(state_path))
-        throw DataError(state_path.string(), "", "nothing to resume: no training state");
-      std::ifstream in(config_path);
-      std::stringstream ss;
-      ss << in.rdbuf();
-      const TrainConfig saved = TrainConfig::from_json(ss.str(), config_path.string());
-      // How long to train may change (extending a run); nothing that changes the arithmetic may.
-      json a = json::parse(saved.to_json()), b = json::parse(cfg.to_json());
-      for (const char* k : {"max_steps", "epochs"}) {
-        a.erase(k);
-        b.erase(k);
-      }
-      if (a != b) {
-        throw ConfigError(config_path.string(), "",
-                          "--resume with a different config than the run's config.json");
-      }
-    } else if (fs::exists(state_path)) {
-      throw ConfigError(run.string(), "",
-                        "the run directory already holds a training run (use --resume)");
-    }
-    write_file_atomic(config_path, cfg.to_json() + "\n");  // a resume records its new length
-  }
+  if (dist.is_main()) prepare_run_dir(cfg, run, resume);
   dist.barrier();
 
   const model::ModelConfig mcfg = model_config(cfg);
   model::Normalization norm = model::Normalization::official();
   norm.state.per_step = cfg.output_normalization == "per-step";
   // Seeds per the official code: 3407 + rank for the stochastic parts; the same weights everywhere.
-  model::DiffusionPlanner net(mcfg, cfg.seed);
-  if (!cfg.init_weights.empty() && !resume) {
-    const model::Checkpoint init = model::load_checkpoint(cfg.init_weights);
-    if (!(init.config == mcfg))
-      throw ConfigError(cfg.init_weights, "config",
-                        "the checkpoint's model config differs from the run's (" + cfg.model + ")");
-    model::load_state_dict(*net, init.inference_weights(), cfg.init_weights);
-  }
+  model::DiffusionPlanner net = make_network(cfg, mcfg, resume);
   net->to(device);
   net->train();
   at::Generator drop_gen =
@@ -199,24 +336,10 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
   if (resume) st = load_state(state_path, net, ema.get(), opt, drop_gen);
   if (dist.is_main() && resume) truncate_metrics(metrics_path, st.step);
 
-  SourceOptions so;
-  so.split = cfg.split;
-  so.stride_steps = cfg.stride_steps;
-  so.max_scenarios = cfg.max_scenarios;
-  const auto train_source = open_sample_source(cfg.data, so);
-  const std::size_t n_train = train_source()->size();
-  std::function<std::unique_ptr<SampleSource>()> val_source;
-  {
-    SourceOptions vo = so;
-    vo.split = cfg.val_split;
-    const std::string vdata = cfg.val_data.empty() ? cfg.data : cfg.val_data;
-    try {
-      val_source = open_sample_source(vdata, vo);
-    } catch (const DataError& e) {
-      if (dist.is_main() && !hooks.quiet)
-        std::fprintf(stderr, "train: no validation data (%s)\n", e.what());
-    }
-  }
+  const TrainData data = open_data(cfg, dist.is_main() && !hooks.quiet);
+  const auto& train_source = data.train;
+  const auto& val_source = data.val;
+  const std::size_t n_train = data.n_train;
   const std::size_t per_epoch = n_train / static_cast<std::size_t>(cfg.batch_size);
   if (per_epoch == 0) {
     throw DataError(
@@ -260,17 +383,7 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
     dist.barrier();
     if (dist.is_main()) {
       save_state(state_path, st, net, ema.get(), opt, drop_gen);
-      model::DiffusionPlanner ema_model(mcfg, 0);
-      if (ema) {
-        ema->copy_to(*ema_model);
-      } else {
-        model::load_state_dict(*ema_model, model::state_dict(*net), "training");
-      }
-      auto ck = model::Checkpoint::from_model(net, norm, &ema_model);
-      ck.metadata["train_config"] = cfg.name;
-      ck.metadata["step"] = std::to_string(st.step);
-      ck.metadata["epoch"] = std::to_string(st.epoch);
-      model::save_checkpoint(ck, run / "model.dpt");
+      save_model(run / "model.dpt", cfg, mcfg, norm, net, ema.get(), st);
     }
     dist.barrier();
   };
@@ -288,35 +401,10 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
                       static_cast<std::size_t>(cfg.batch_size), cfg.workers, dist.rank(),
                       dist.world_size(), st.batch_in_epoch);
     while (auto batch = loader.next()) {
-      const SampleDraws draws =
-          draw(batch->indices, cfg.seed, st.epoch, mcfg.predicted_agents(), mcfg.future_len);
-      augment_and_recenter(batch->tensors, cfg.augmentation, draws.coin, draws.uniform);
-      // Valid neighbour future points of this rank's share: the neighbour loss is a mean over
-      // them, so ranks weight theirs by their share of the global count and the all-reduced
-      // gradient is that of one process on the whole global batch.
-      const auto nb_valid = batch->tensors.at("neighbor_agents_future")
-                                .narrow(1, 0, mcfg.predicted_neighbor_num)
-                                .ne(0)
-                                .any(-1)
-                                .sum()
-                                .item<double>();
-      const auto terms =
-          batch_loss(net, norm, std::move(batch->tensors), device, draws, cfg.alpha_planning);
-      torch::Tensor objective = terms.loss;
-      if (dist.distributed()) {
-        const double global = dist.average(nb_valid) * dist.world_size();
-        const double w = global > 0.0 ? nb_valid * dist.world_size() / global : 0.0;
-        objective =
-            terms.neighbor_prediction_loss * w + cfg.alpha_planning * terms.ego_planning_loss;
-      }
-      opt.zero_grad();
-      objective.backward();
-      dist.average_gradients(net->parameters());
-      double grad_norm = 0.0;
-      if (cfg.grad_clip > 0.0)
-        grad_norm = torch::nn::utils::clip_grad_norm_(net->parameters(), cfg.grad_clip);
-      opt.step();
-      if (ema) ema->update(*net);
+      const StepResult step =
+          optimisation_step(cfg, mcfg, norm, net, ema.get(), opt, dist, device, *batch, st.epoch);
+      const auto& terms = step.terms;
+      const double grad_norm = step.grad_norm;
       ++st.step;
       ++st.batch_in_epoch;
       const auto loss = terms.loss.item<double>();
@@ -360,37 +448,7 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
     // End of an epoch: validation loss with the EMA weights, fixed noise.
     double val_loss = std::nan("");
     if (val_source && dist.is_main()) {
-      model::DiffusionPlanner eval(mcfg, 0);
-      if (ema) {
-        ema->copy_to(*eval);
-      } else {
-        model::load_state_dict(*eval, model::state_dict(*net), "training");
-      }
-      eval->to(device);
-      eval->eval();
-      torch::NoGradGuard no_grad;
-      auto src = val_source();
-      const std::size_t n = std::min(src->size(), cfg.max_val_samples);
-      double sum = 0.0;
-      std::size_t batches = 0;
-      const std::size_t vb = static_cast<std::size_t>(std::min(cfg.batch_size, 32));
-      for (std::size_t i = 0; i + vb <= std::max(n, vb) && i < n; i += vb) {
-        std::vector<features::FeatureSample> ss;
-        std::vector<std::size_t> ids;
-        for (std::size_t k = i; k < std::min(n, i + vb); ++k) {
-          ss.push_back(src->get(k));
-          ids.push_back(k);
-        }
-        TensorMap vbatch = collate(ss);
-        recenter(vbatch);
-        // Fixed draws (epoch -1): the validation loss of every epoch sees the same noise.
-        const SampleDraws vd =
-            draw(ids, cfg.seed + 1, -1, mcfg.predicted_agents(), mcfg.future_len);
-        sum += batch_loss(eval, norm, std::move(vbatch), device, vd, cfg.alpha_planning)
-                   .loss.item<double>();
-        ++batches;
-      }
-      val_loss = batches > 0 ? sum / static_cast<double>(batches) : std::nan("");
+      val_loss = validation_loss(cfg, mcfg, norm, net, ema.get(), val_source, device);
       result.last_val_loss = val_loss;
     }
     log({{"event", "epoch"},
