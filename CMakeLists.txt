@@ -142,6 +142,18 @@ if(DPLAN_BUILD_BENCH)
   add_subdirectory(bench)
 endif()
 
+# ---- packages: `cpack -G DEB` (or TGZ) in the build directory, from the install rules above ----
+set(CPACK_PACKAGE_NAME dplan)
+set(CPACK_PACKAGE_VENDOR dplan)
+set(CPACK_PACKAGE_CONTACT "dplan maintainers <dplan@localhost>")
+set(CPACK_PACKAGE_DESCRIPTION_SUMMARY
+    "Diffusion Planner in C++: the planner, its training, guidance and closed-loop evaluation")
+set(CPACK_GENERATOR TGZ)
+set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
+set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)  # run-time dependencies from the binaries (dpkg-shlibdeps)
+set(CPACK_DEBIAN_PACKAGE_SECTION science)
+include(CPack)
+
 # The layering, checked on every configure (cmake/dplan_layering.cmake).
 include(dplan_layering)
 dplan_forbid_links(dplan_model GDAL::GDAL SQLite::SQLite3 dplan_io dplan_scenario)
