@@ -280,16 +280,16 @@ void ReportOptions::validate() const {
   if (!(highlight_gap >= 0.0)) throw ConfigError("command line", "highlight_gap", "must be >= 0");
 }
 
-ReportResult write_report(const ReportOptions& o) {
-  o.validate();
-  ReportResult result;
+namespace {
+
+// The runs' summaries, labelled "planner (mode)" (made unique with the directory name).
+std::vector<RunData> load_runs(const ReportOptions& o) {
   std::vector<RunData> runs;
   for (const auto& dir : o.runs) {
     RunData r;
     r.summary = read_run_summary(dir);
     runs.push_back(std::move(r));
   }
-  // Labels: "planner (mode)", made unique with the directory name.
   std::map<std::string, int> label_count;
   for (const auto& r : runs) ++label_count[r.summary.label()];
   for (auto& r : runs) {
@@ -298,7 +298,11 @@ ReportResult write_report(const ReportOptions& o) {
     for (const auto& row : r.summary.per_scenario) r.rows[row.id] = &row;
     for (const auto& f : r.summary.failed) r.failed[f.id] = f.reason;
   }
-  // Every scenario of any run, in first-seen order.
+  return runs;
+}
+
+// Every scenario of any run, in first-seen order.
+std::vector<ScenarioInfo> collect_scenarios(const std::vector<RunData>& runs) {
   std::vector<ScenarioInfo> scenarios;
   std::map<std::string, std::size_t> index;
   for (const auto& r : runs) {
@@ -313,131 +317,89 @@ ReportResult write_report(const ReportOptions& o) {
       scenarios.push_back({f.id, {}, "", ""});
     }
   }
-  result.scenarios = scenarios.size();
-  fs::create_directories(o.out);
+  return scenarios;
+}
 
-  // Thumbnails and animations need the scenarios themselves.
-  const fs::path store_path =
-      (o.thumbnails || o.render_missing_gifs) ? resolve_store(o, runs, result.notes) : fs::path();
-  std::optional<scenario::ScenarioStore> store;
-  if (!store_path.empty()) {
+// One scenario's thumbnails and animations (copied from the runs or rendered).
+void add_media(ScenarioInfo& info, std::vector<RunData>& runs,
+               std::optional<scenario::ScenarioStore>& store, const ReportOptions& o,
+               ReportResult& result) {
+  std::optional<scenario::Scenario> sc;
+  if (store && store->contains(info.id)) {
     try {
-      store = scenario::ScenarioStore::open(store_path);
+      sc = store->load(info.id);
     } catch (const DataError& e) {
-      result.notes.push_back(std::string("store not readable: ") + e.what());
+      result.notes.push_back(info.id + ": " + e.what());
     }
   }
-  ProgressLine progress("report", scenarios.size());
-  progress.set_quiet(o.quiet);
-  for (auto& info : scenarios) {
-    std::optional<scenario::Scenario> sc;
-    if (store && store->contains(info.id)) {
-      try {
-        sc = store->load(info.id);
-      } catch (const DataError& e) {
-        result.notes.push_back(info.id + ": " + e.what());
-      }
-    }
-    std::vector<std::optional<RunHistory>> histories(runs.size());
-    if (sc) {
-      for (std::size_t k = 0; k < runs.size(); ++k) {
-        if (!fs::exists(run_scenario_file(runs[k].summary.dir, info.id))) continue;
-        try {
-          histories[k] = read_run_history(runs[k].summary.dir, info.id, *sc);
-        } catch (const DataError& e) {
-          result.notes.emplace_back(e.what());
-        }
-      }
-    }
-    if (sc && o.thumbnails) {
-      std::size_t start = static_cast<std::size_t>(std::max(0, sc->current_step));
-      for (const auto& h : histories)
-        if (h) start = h->history.start_step;
-      SceneOptions so;
-      so.ground_truth_s = 1e6;  // the whole logged future: what the planners were scored against
-      Scene s = scene_at_step(*sc, std::min(start, sc->num_steps() - 1), so);
-      for (std::size_t k = 0; k < runs.size(); ++k) {
-        if (!histories[k]) continue;
-        Path p;
-        for (const auto& e : histories[k]->history.ego) p.push_back(e.rear_axle.position());
-        s.extra_paths.push_back({runs[k].label, std::move(p)});
-      }
-      s.subtitle = "driven paths";
-      RenderOptions ro;
-      ro.view = ViewMode::kMap;
-      ro.map_max_extent_m = 160.0;
-      ro.map_margin_m = 8.0;
-      const std::string name = safe_file_name(info.id) + ".png";
-      ro.width_px = ro.height_px = 720;
-      render_file(s, ro, o.out / "img" / "full" / name);
-      ro.width_px = ro.height_px = o.thumbnail_px;
-      ro.legend = ro.time_stamp = ro.scale_bar = false;
-      render_file(s, ro, o.out / "img" / "thumb" / name);
-      info.thumb = "img/thumb/" + name;
-      info.full = "img/full/" + name;
-      ++result.thumbnails;
-    }
+  std::vector<std::optional<RunHistory>> histories(runs.size());
+  if (sc) {
     for (std::size_t k = 0; k < runs.size(); ++k) {
-      const fs::path rel =
-          fs::path("anim") / std::to_string(k) / (safe_file_name(info.id) + ".gif");
-      const fs::path gif = run_gif_file(runs[k].summary.dir, info.id);
-      fs::path mp4 = gif;
-      mp4.replace_extension(".mp4");
-      if (fs::exists(gif)) {
-        copy_atomic(gif, o.out / rel);
-        runs[k].media[info.id] = rel.generic_string();
-        ++result.animations;
-      } else if (fs::exists(mp4)) {
-        fs::path rel_mp4 = rel;
-        rel_mp4.replace_extension(".mp4");
-        copy_atomic(mp4, o.out / rel_mp4);
-        runs[k].media[info.id] = rel_mp4.generic_string();
-        ++result.animations;
-      } else if (o.render_missing_gifs && sc && histories[k]) {
-        RunRenderOptions ro;
-        ro.mp4 = false;
-        ro.every = 2;
-        ro.subtitle = runs[k].label;
-        render_run(*sc, histories[k]->history, ro, o.out / rel);
-        runs[k].media[info.id] = rel.generic_string();
-        ++result.animations;
+      if (!fs::exists(run_scenario_file(runs[k].summary.dir, info.id))) continue;
+      try {
+        histories[k] = read_run_history(runs[k].summary.dir, info.id, *sc);
+      } catch (const DataError& e) {
+        result.notes.emplace_back(e.what());
       }
     }
-    progress.advance(1, info.id);
   }
-  progress.finish();
-
-  // ---- the page ---------------------------------------------------------------------------------
-  std::ostringstream h;
-  char date[64] = {0};
-  const std::time_t now = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&now, &tm);
-  std::strftime(date, sizeof(date), "%Y-%m-%d %H:%M UTC", &tm);
-  h << "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n"
-    << "<meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; "
-       "img-src 'self' file: data:; media-src 'self' file:; style-src 'unsafe-inline'; "
-       "script-src 'unsafe-inline'\">\n"
-    << "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
-    << "<title>" << esc(o.title) << "</title>\n<style>" << kCss << "</style>\n</head>\n<body>\n";
-  h << "<header><h1>" << esc(o.title) << "</h1><div class=\"muted\">" << runs.size() << " runs, "
-    << scenarios.size() << " scenarios &middot; generated " << date << " by dplan " << kVersion
-    << " (" << esc(kGitRevision) << ")</div></header>\n<main>\n";
-
-  // Runs.
-  h << "<h2>Runs</h2>\n<table id=\"runs\"><thead><tr><th class=\"l\">run</th><th "
-       "class=\"l\">directory</th><th class=\"l\">store</th><th>scenarios</th><th>failed</th></tr>"
-       "</thead><tbody>\n";
+  if (sc && o.thumbnails) {
+    std::size_t start = static_cast<std::size_t>(std::max(0, sc->current_step));
+    for (const auto& h : histories)
+      if (h) start = h->history.start_step;
+    SceneOptions so;
+    so.ground_truth_s = 1e6;  // the whole logged future: what the planners were scored against
+    Scene s = scene_at_step(*sc, std::min(start, sc->num_steps() - 1), so);
+    for (std::size_t k = 0; k < runs.size(); ++k) {
+      if (!histories[k]) continue;
+      Path p;
+      for (const auto& e : histories[k]->history.ego) p.push_back(e.rear_axle.position());
+      s.extra_paths.push_back({runs[k].label, std::move(p)});
+    }
+    s.subtitle = "driven paths";
+    RenderOptions ro;
+    ro.view = ViewMode::kMap;
+    ro.map_max_extent_m = 160.0;
+    ro.map_margin_m = 8.0;
+    const std::string name = safe_file_name(info.id) + ".png";
+    ro.width_px = ro.height_px = 720;
+    render_file(s, ro, o.out / "img" / "full" / name);
+    ro.width_px = ro.height_px = o.thumbnail_px;
+    ro.legend = ro.time_stamp = ro.scale_bar = false;
+    render_file(s, ro, o.out / "img" / "thumb" / name);
+    info.thumb = "img/thumb/" + name;
+    info.full = "img/full/" + name;
+    ++result.thumbnails;
+  }
   for (std::size_t k = 0; k < runs.size(); ++k) {
-    const auto& r = runs[k];
-    h << R"(<tr><td class="l"><span class="swatch" style="background:)" << to_hex(series_color(k))
-      << "\"></span>" << esc(r.label) << "</td><td class=\"l\">" << esc(r.summary.dir.string())
-      << "</td><td class=\"l\">" << esc(r.summary.store) << "</td><td>" << r.summary.num_scenarios
-      << "</td><td>" << r.summary.num_failed << "</td></tr>\n";
+    const fs::path rel = fs::path("anim") / std::to_string(k) / (safe_file_name(info.id) + ".gif");
+    const fs::path gif = run_gif_file(runs[k].summary.dir, info.id);
+    fs::path mp4 = gif;
+    mp4.replace_extension(".mp4");
+    if (fs::exists(gif)) {
+      copy_atomic(gif, o.out / rel);
+      runs[k].media[info.id] = rel.generic_string();
+      ++result.animations;
+    } else if (fs::exists(mp4)) {
+      fs::path rel_mp4 = rel;
+      rel_mp4.replace_extension(".mp4");
+      copy_atomic(mp4, o.out / rel_mp4);
+      runs[k].media[info.id] = rel_mp4.generic_string();
+      ++result.animations;
+    } else if (o.render_missing_gifs && sc && histories[k]) {
+      RunRenderOptions ro;
+      ro.mp4 = false;
+      ro.every = 2;
+      ro.subtitle = runs[k].label;
+      render_run(*sc, histories[k]->history, ro, o.out / rel);
+      runs[k].media[info.id] = rel.generic_string();
+      ++result.animations;
+    }
   }
-  h << "</tbody></table>\n";
+}
 
-  // Overall: CLS and each metric's mean; the best run per column highlighted.
+// The metric columns: the known ones in their order, then any others.
+std::vector<std::string> metric_keys_of(const std::vector<RunData>& runs) {
   std::vector<std::string> metric_keys;
   for (const auto& [k, name] : metric_columns()) {
     for (const auto& r : runs)
@@ -454,11 +416,51 @@ ReportResult write_report(const ReportOptions& o) {
           extra.insert(k);
     metric_keys.insert(metric_keys.end(), extra.begin(), extra.end());
   }
-  auto short_name = [](const std::string& k) {
-    for (const auto& [key, name] : metric_columns())
-      if (key == k) return name;
-    return k;
-  };
+  return metric_keys;
+}
+
+std::string short_metric_name(const std::string& k) {
+  for (const auto& [key, name] : metric_columns())
+    if (key == k) return name;
+  return k;
+}
+
+void page_head(std::ostream& h, const ReportOptions& o, std::size_t n_runs,
+               std::size_t n_scenarios) {
+  char date[64] = {0};
+  const std::time_t now = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&now, &tm);
+  std::strftime(date, sizeof(date), "%Y-%m-%d %H:%M UTC", &tm);
+  h << "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n"
+    << "<meta http-equiv=\"Content-Security-Policy\" content=\"default-src 'none'; "
+       "img-src 'self' file: data:; media-src 'self' file:; style-src 'unsafe-inline'; "
+       "script-src 'unsafe-inline'\">\n"
+    << "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
+    << "<title>" << esc(o.title) << "</title>\n<style>" << kCss << "</style>\n</head>\n<body>\n";
+  h << "<header><h1>" << esc(o.title) << "</h1><div class=\"muted\">" << n_runs << " runs, "
+    << n_scenarios << " scenarios &middot; generated " << date << " by dplan " << kVersion << " ("
+    << esc(kGitRevision) << ")</div></header>\n<main>\n";
+}
+
+void runs_section(std::ostream& h, const std::vector<RunData>& runs) {
+  h << "<h2>Runs</h2>\n<table id=\"runs\"><thead><tr><th class=\"l\">run</th><th "
+       "class=\"l\">directory</th><th class=\"l\">store</th><th>scenarios</th><th>failed</th></tr>"
+       "</thead><tbody>\n";
+  for (std::size_t k = 0; k < runs.size(); ++k) {
+    const auto& r = runs[k];
+    h << R"(<tr><td class="l"><span class="swatch" style="background:)" << to_hex(series_color(k))
+      << "\"></span>" << esc(r.label) << "</td><td class=\"l\">" << esc(r.summary.dir.string())
+      << "</td><td class=\"l\">" << esc(r.summary.store) << "</td><td>" << r.summary.num_scenarios
+      << "</td><td>" << r.summary.num_failed << "</td></tr>\n";
+  }
+  h << "</tbody></table>\n";
+}
+
+// CLS and each metric's mean; the best run per column highlighted.
+void overall_section(std::ostream& h, const std::vector<RunData>& runs) {
+  const std::vector<std::string> metric_keys = metric_keys_of(runs);
+  const auto short_name = short_metric_name;
   h << "<h2>Overall</h2>\n<p class=\"muted\">CLS = 100 &times; the mean scenario score; metric "
        "columns are means over scenarios (0&ndash;1). The best run per column is "
        "highlighted.</p>\n<table id=\"overall\"><thead><tr><th class=\"l\">run</th><th>CLS</th>";
@@ -495,8 +497,9 @@ ReportResult write_report(const ReportOptions& o) {
     h << "</tr>\n";
   }
   h << "</tbody></table>\n";
+}
 
-  // Per-type means.
+void by_type_section(std::ostream& h, const std::vector<RunData>& runs, const ReportOptions& o) {
   std::set<std::string> types;
   for (const auto& r : runs)
     for (const auto& [t, v] : r.summary.by_type) types.insert(t);
@@ -534,8 +537,11 @@ ReportResult write_report(const ReportOptions& o) {
     }
     h << "</tbody></table>\n";
   }
+}
 
-  // Head to head: on how many scenarios run i beats run j by more than the gap.
+// On how many scenarios run i beats run j by more than the gap.
+void head_to_head_section(std::ostream& h, const std::vector<RunData>& runs,
+                          const ReportOptions& o) {
   if (runs.size() > 1) {
     h << "<h2>Head to head</h2>\n<p class=\"muted\">Cell (row, column): scenarios where the row's "
          "run scores more than "
@@ -568,8 +574,11 @@ ReportResult write_report(const ReportOptions& o) {
     }
     h << "</tbody></table>\n";
   }
+}
 
-  // Per scenario.
+void per_scenario_section(std::ostream& h, const std::vector<RunData>& runs,
+                          const std::vector<ScenarioInfo>& scenarios, const ReportOptions& o) {
+  const auto short_name = short_metric_name;
   h << "<h2>Per scenario</h2>\n<div class=\"controls\"><label><input type=\"checkbox\" "
        "id=\"only-differs\"> only scenarios where the runs differ by more than "
     << fmt::format("{:g}", o.highlight_gap)
@@ -656,8 +665,10 @@ ReportResult write_report(const ReportOptions& o) {
     h << "</tr>\n";
   }
   h << "</tbody></table>\n";
+}
 
-  // Failures and notes.
+void failures_and_notes(std::ostream& h, const std::vector<RunData>& runs,
+                        const ReportResult& result) {
   bool any_failed = false;
   for (const auto& r : runs) any_failed = any_failed || !r.summary.failed.empty();
   if (any_failed) {
@@ -680,6 +691,45 @@ ReportResult write_report(const ReportOptions& o) {
   h << "</main>\n<div id=\"lightbox\"><div id=\"lightbox-media\"></div><div class=\"cap\" "
        "id=\"lightbox-cap\"></div></div>\n<script>"
     << kJs << "</script>\n</body></html>\n";
+}
+
+}  // namespace
+
+ReportResult write_report(const ReportOptions& o) {
+  o.validate();
+  ReportResult result;
+  std::vector<RunData> runs = load_runs(o);
+  std::vector<ScenarioInfo> scenarios = collect_scenarios(runs);
+  result.scenarios = scenarios.size();
+  fs::create_directories(o.out);
+
+  // Thumbnails and animations need the scenarios themselves.
+  const fs::path store_path =
+      (o.thumbnails || o.render_missing_gifs) ? resolve_store(o, runs, result.notes) : fs::path();
+  std::optional<scenario::ScenarioStore> store;
+  if (!store_path.empty()) {
+    try {
+      store = scenario::ScenarioStore::open(store_path);
+    } catch (const DataError& e) {
+      result.notes.push_back(std::string("store not readable: ") + e.what());
+    }
+  }
+  ProgressLine progress("report", scenarios.size());
+  progress.set_quiet(o.quiet);
+  for (auto& info : scenarios) {
+    add_media(info, runs, store, o, result);
+    progress.advance(1, info.id);
+  }
+  progress.finish();
+
+  std::ostringstream h;
+  page_head(h, o, runs.size(), scenarios.size());
+  runs_section(h, runs);
+  overall_section(h, runs);
+  by_type_section(h, runs, o);
+  head_to_head_section(h, runs, o);
+  per_scenario_section(h, runs, scenarios, o);
+  failures_and_notes(h, runs, result);
   result.index = o.out / "index.html";
   write_file_atomic(result.index, h.str());
   return result;
