@@ -170,31 +170,51 @@ Polygon group_area(const std::vector<const Lane*>& lanes_left_to_right) {
 
 scenario::RoadLineType canonical(scenario::RoadLineType t) { return t; }
 
-}  // namespace
+struct Work {
+  const RawLane* raw;
+  Polyline center;
+  ElementId id = kNoId;
+  bool connector = false;
+  std::vector<std::size_t> succ;
+  std::vector<std::size_t> pred;
+  std::size_t left = SIZE_MAX;
+  std::size_t right = SIZE_MAX;
+  std::vector<double> wl;
+  std::vector<double> wr;
+  std::vector<double> road_l;  // distance to the road edge (the drivable surface), >= wl
+  std::vector<double> road_r;
+  bool signalised = false;
+};
 
-InferredMap infer_map(const RawMap& raw, const LaneInferenceOptions& opt) {
+// One lane-inference run over a raw map: the steps of infer_map, each reading what the
+// steps before it left in these fields.
+struct Inference {
+  const RawMap& raw;
+  const LaneInferenceOptions& opt;
   InferredMap out;
-  out.data.name = raw.name;
-
-  // ---- 1. clean centerlines, assign ids ------------------------------------------------------
-  struct Work {
-    const RawLane* raw;
-    Polyline center;
-    ElementId id = kNoId;
-    bool connector = false;
-    std::vector<std::size_t> succ;
-    std::vector<std::size_t> pred;
-    std::size_t left = SIZE_MAX;
-    std::size_t right = SIZE_MAX;
-    std::vector<double> wl;
-    std::vector<double> wr;
-    std::vector<double> road_l;  // distance to the road edge (the drivable surface), >= wl
-    std::vector<double> road_r;
-    bool signalised = false;
-  };
   std::vector<Work> lanes;
-  lanes.reserve(raw.lanes.size());
   std::unordered_map<std::string, std::size_t> by_source;
+  ElementId next_id = 1;  // non-lane elements are numbered after the largest lane id
+  std::vector<Lane> built;
+  std::vector<ElementId> block_of;
+  std::vector<scenario::Roadblock> blocks;
+  std::unordered_map<ElementId, std::size_t> block_index;
+
+  ElementId new_id() { return next_id++; }
+  void clean_centerlines();      // 1. clean centerlines, assign ids
+  void topology();               // 2. topology
+  void connectors();             // 3. connectors
+  void widths_and_boundaries();  // 4. widths and boundaries
+  void neighbours();             // 5. neighbours (lanes only)
+  void lanes_into_map();         // 6. lanes into MapData
+  void roadblocks();             // 7. roadblocks
+  void intersections();          // 8. intersections: clusters of overlapping connectors
+  void stop_lines();             // 9. stop lines
+  void areas_and_lines();        // 10. areas and lines
+};
+
+// 1. clean centerlines, assign ids
+void Inference::clean_centerlines() {
   for (const RawLane& rl : raw.lanes) {
     auto pts = geometry::remove_duplicate_points(rl.centerline, 1e-3);
     if (pts.size() < 2) {
@@ -223,15 +243,16 @@ InferredMap infer_map(const RawMap& raw, const LaneInferenceOptions& opt) {
       break;
     }
   }
-  ElementId next_id = 1;
+  next_id = 1;
   for (Work& w : lanes) {
     w.id = numeric ? std::stoll(w.raw->source_id) : next_id++;
     next_id = std::max(next_id, w.id + 1);
   }
   // Non-lane elements are numbered after the largest lane id.
-  auto new_id = [&next_id]() { return next_id++; };
+}
 
-  // ---- 2. topology ---------------------------------------------------------------------------
+// 2. topology
+void Inference::topology() {
   std::set<std::pair<std::size_t, std::size_t>> edges;
   for (std::size_t i = 0; i < lanes.size(); ++i) {
     if (!lanes[i].raw->has_topology) continue;
@@ -273,8 +294,10 @@ InferredMap infer_map(const RawMap& raw, const LaneInferenceOptions& opt) {
     lanes[a].succ.push_back(b);
     lanes[b].pred.push_back(a);
   }
+}
 
-  // ---- 3. connectors -------------------------------------------------------------------------
+// 3. connectors
+void Inference::connectors() {
   std::set<std::string> signalised(raw.signalised_lanes.begin(), raw.signalised_lanes.end());
   for (Work& w : lanes) w.signalised = signalised.count(w.raw->source_id) != 0;
   for (Work& w : lanes) {
@@ -288,8 +311,10 @@ InferredMap infer_map(const RawMap& raw, const LaneInferenceOptions& opt) {
     w.connector =
         w.signalised || (branch && w.center.length() <= opt.max_branch_connector_length_m);
   }
+}
 
-  // ---- 4. widths and boundaries --------------------------------------------------------------
+// 4. widths and boundaries
+void Inference::widths_and_boundaries() {
   std::vector<std::vector<Vec2>> line_pts;
   for (const RawRoadLine& l : raw.road_lines) {
     if (l.points.size() >= 2) line_pts.push_back(l.points);
@@ -360,8 +385,10 @@ InferredMap infer_map(const RawMap& raw, const LaneInferenceOptions& opt) {
       w.road_r = median5(er);
     }
   }
+}
 
-  // ---- 5. neighbours (lanes only) -----------------------------------------------------------
+// 5. neighbours (lanes only)
+void Inference::neighbours() {
   {
     scenario::MapData probe;
     for (const Work& w : lanes) {
@@ -412,9 +439,11 @@ InferredMap infer_map(const RawMap& raw, const LaneInferenceOptions& opt) {
       }
     }
   }
+}
 
-  // ---- 6. lanes into MapData -----------------------------------------------------------------
-  std::vector<Lane> built(lanes.size());
+// 6. lanes into MapData
+void Inference::lanes_into_map() {
+  built = std::vector<Lane>(lanes.size());
   for (std::size_t i = 0; i < lanes.size(); ++i) {
     const Work& w = lanes[i];
     Lane& l = built[i];
@@ -447,8 +476,10 @@ InferredMap infer_map(const RawMap& raw, const LaneInferenceOptions& opt) {
     if (w.signalised) l.traffic_light_link = "signal:" + w.raw->source_id;
     out.lane_ids[w.raw->source_id] = w.id;
   }
+}
 
-  // ---- 7. roadblocks -------------------------------------------------------------------------
+// 7. roadblocks
+void Inference::roadblocks() {
   UnionFind uf(lanes.size());
   for (std::size_t i = 0; i < lanes.size(); ++i) {
     if (lanes[i].connector) continue;
@@ -476,8 +507,7 @@ InferredMap infer_map(const RawMap& raw, const LaneInferenceOptions& opt) {
   }
   std::map<std::size_t, std::vector<std::size_t>> groups;
   for (std::size_t i = 0; i < lanes.size(); ++i) groups[uf.find(i)].push_back(i);
-  std::vector<ElementId> block_of(lanes.size(), kNoId);
-  std::vector<scenario::Roadblock> blocks;
+  block_of.assign(lanes.size(), kNoId);
   for (auto& [root, members] : groups) {
     scenario::Roadblock b;
     b.id = new_id();
@@ -502,7 +532,6 @@ InferredMap infer_map(const RawMap& raw, const LaneInferenceOptions& opt) {
     b.source_id = lanes[members.front()].raw->source_id;
     blocks.push_back(std::move(b));
   }
-  std::unordered_map<ElementId, std::size_t> block_index;
   for (std::size_t k = 0; k < blocks.size(); ++k) block_index[blocks[k].id] = k;
   for (std::size_t i = 0; i < lanes.size(); ++i) {
     built[i].roadblock_id = block_of[i];
@@ -520,8 +549,10 @@ InferredMap infer_map(const RawMap& raw, const LaneInferenceOptions& opt) {
       }
     }
   }
+}
 
-  // ---- 8. intersections: clusters of overlapping connectors --------------------------------
+// 8. intersections: clusters of overlapping connectors
+void Inference::intersections() {
   {
     std::vector<std::size_t> conn;
     for (std::size_t i = 0; i < lanes.size(); ++i) {
@@ -565,8 +596,10 @@ InferredMap infer_map(const RawMap& raw, const LaneInferenceOptions& opt) {
       out.data.intersections.push_back(std::move(x));
     }
   }
+}
 
-  // ---- 9. stop lines -------------------------------------------------------------------------
+// 9. stop lines
+void Inference::stop_lines() {
   for (std::size_t i = 0; i < lanes.size(); ++i) {
     if (!lanes[i].signalised) continue;
     scenario::StopLine s;
@@ -611,8 +644,10 @@ InferredMap infer_map(const RawMap& raw, const LaneInferenceOptions& opt) {
       out.data.stop_lines.push_back(std::move(s));
     }
   }
+}
 
-  // ---- 10. areas and lines -------------------------------------------------------------------
+// 10. areas and lines
+void Inference::areas_and_lines() {
   for (const RawArea& c : raw.crosswalks) {
     Polygon p = c.polygon.normalized();
     if (!p.empty()) out.data.crosswalks.push_back({new_id(), c.source_id, std::move(p)});
@@ -660,7 +695,25 @@ InferredMap infer_map(const RawMap& raw, const LaneInferenceOptions& opt) {
   }
   for (auto& b : blocks)
     (b.is_connector ? out.data.roadblock_connectors : out.data.roadblocks).push_back(std::move(b));
-  return out;
+}
+
+}  // namespace
+
+InferredMap infer_map(const RawMap& raw, const LaneInferenceOptions& opt) {
+  Inference in{raw, opt};
+  in.out.data.name = raw.name;
+  in.lanes.reserve(raw.lanes.size());
+  in.clean_centerlines();
+  in.topology();
+  in.connectors();
+  in.widths_and_boundaries();
+  in.neighbours();
+  in.lanes_into_map();
+  in.roadblocks();
+  in.intersections();
+  in.stop_lines();
+  in.areas_and_lines();
+  return std::move(in.out);
 }
 
 }  // namespace dplan::io
