@@ -62,7 +62,7 @@ dplan_library(dplan_planners
 # Modules developed alongside (each folder has its own CMakeLists.txt).
 # DPLAN_SKIP_MODULES (e.g. "world;viz") leaves modules out, for machines without SUMO or Cairo.
 set(DPLAN_SKIP_MODULES "" CACHE STRING "Optional modules to leave out (world, guidance, viz)")
-foreach(module metrics planners/pdm features model diffusion planners/diffusion world train guidance viz
+foreach(module metrics planners/pdm features model diffusion planners/diffusion deploy world train guidance viz
                runner aggregate)
   if(module IN_LIST DPLAN_SKIP_MODULES)
     message(STATUS "dplan: leaving out ${module} (DPLAN_SKIP_MODULES)")

@@ -25,7 +25,7 @@ foreach(fragment unit/metrics/metrics.cmake unit/sim/sim.cmake unit/planners/pla
                  unit/planners/pdm.cmake unit/planners/diffusion.cmake unit/features/features.cmake unit/model/model.cmake
                  unit/diffusion/diffusion.cmake unit/world/world.cmake unit/train/train.cmake
                  unit/viz/viz.cmake unit/guidance/guidance.cmake golden/golden.cmake
-                 unit/runner/runner.cmake unit/aggregate/aggregate.cmake)
+                 unit/runner/runner.cmake unit/aggregate/aggregate.cmake unit/deploy/deploy.cmake)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${fragment})
     include(${fragment})
   endif()
