@@ -55,7 +55,8 @@ TEST(BrakingTrajectory, StopsAlongTheHeadingAndStaysFinite) {
   EXPECT_NEAR(t.states().back().rear_axle.y, 2.0 + 81.0 / 6.0, 1e-6);  // v^2 / 2a = 13.5 m
   now.v_lon = std::nan("");
   now.rear_axle.x = std::numeric_limits<double>::infinity();
-  for (const auto& s : braking_trajectory(now).states()) {
+  const Trajectory from_bad = braking_trajectory(now);
+  for (const auto& s : from_bad.states()) {
     EXPECT_TRUE(std::isfinite(s.rear_axle.x) && std::isfinite(s.rear_axle.y) &&
                 std::isfinite(s.v_lon));
   }
