@@ -58,6 +58,26 @@ inline std::string hex(const std::string& bytes) {
   return out;
 }
 
+// Ids separated by commas and/or white space (nuPlan writes both); nullopt when a token is
+// not an integer.
+inline std::optional<std::vector<Fid>> parse_id_list(const std::string& s) {
+  std::vector<Fid> out;
+  std::size_t k = 0;
+  while (k < s.size()) {
+    while (k < s.size() && (s[k] == ',' || std::isspace(static_cast<unsigned char>(s[k])))) ++k;
+    std::size_t e = k;
+    while (e < s.size() && s[e] != ',' && !std::isspace(static_cast<unsigned char>(s[e]))) ++e;
+    if (e > k) {
+      Fid v = 0;
+      const auto [p, ec] = std::from_chars(s.data() + k, s.data() + e, v);
+      if (ec != std::errc() || p != s.data() + e) return std::nullopt;
+      out.push_back(v);
+    }
+    k = e;
+  }
+  return out;
+}
+
 inline double quaternion_yaw(double qw, double qx, double qy, double qz) {
   // Scale-invariant, so unnormalised quaternions give the same yaw as pyquaternion's.
   return std::atan2(2.0 * (qw * qz + qx * qy), qw * qw + qx * qx - qy * qy - qz * qz);

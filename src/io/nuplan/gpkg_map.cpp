@@ -167,23 +167,13 @@ std::vector<Fid> GpkgReader::fid_list(OGRFeature& f, int i, const char* layer,
     return out;
   }
   const std::string s = f.GetFieldAsString(i);
-  std::size_t k = 0;
-  while (k < s.size()) {
-    while (k < s.size() && (s[k] == ',' || std::isspace(static_cast<unsigned char>(s[k])))) ++k;
-    std::size_t e = k;
-    while (e < s.size() && s[e] != ',' && !std::isspace(static_cast<unsigned char>(s[e]))) ++e;
-    if (e > k) {
-      Fid v = 0;
-      const auto [p, ec] = std::from_chars(s.data() + k, s.data() + e, v);
-      if (ec != std::errc() || p != s.data() + e) {
-        throw DataError(
-            file_, std::string(layer) + "." + name,
-            fmt::format("fid {}: expected a comma-separated list of ids, got '{}'", f.GetFID(), s));
-      }
-      out.push_back(v);
-    }
-    k = e;
+  const auto parsed = parse_id_list(s);
+  if (!parsed) {
+    throw DataError(
+        file_, std::string(layer) + "." + name,
+        fmt::format("fid {}: expected a comma-separated list of ids, got '{}'", f.GetFID(), s));
   }
+  out.insert(out.end(), parsed->begin(), parsed->end());
   return out;
 }
 

@@ -531,24 +531,13 @@ void add_route_and_goal(Scenario& sc, const LidarRow& start, const LogDb& db, co
     // The devkit splits roadblock_ids on spaces; its schema doc says commas: accept both.
     std::vector<Fid> route_fids;
     if (scene.roadblock_ids) {
-      const std::string& s = *scene.roadblock_ids;
-      std::size_t k = 0;
-      while (k < s.size()) {
-        while (k < s.size() && (s[k] == ',' || std::isspace(static_cast<unsigned char>(s[k])))) ++k;
-        std::size_t e = k;
-        while (e < s.size() && s[e] != ',' && !std::isspace(static_cast<unsigned char>(s[e]))) ++e;
-        if (e > k) {
-          Fid v = 0;
-          const auto [p, ec] = std::from_chars(s.data() + k, s.data() + e, v);
-          if (ec != std::errc() || p != s.data() + e) {
-            throw DataError(
-                file, "scene.roadblock_ids",
-                "scene " + hex(scene_it->first) + ": expected roadblock ids, got '" + s + "'");
-          }
-          route_fids.push_back(v);
-        }
-        k = e;
+      const auto parsed = parse_id_list(*scene.roadblock_ids);
+      if (!parsed) {
+        throw DataError(file, "scene.roadblock_ids",
+                        "scene " + hex(scene_it->first) + ": expected roadblock ids, got '" +
+                            *scene.roadblock_ids + "'");
       }
+      route_fids = *parsed;
     }
     std::size_t unknown = 0;
     std::size_t outside = 0;
