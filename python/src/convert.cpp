@@ -140,28 +140,30 @@ void register_errors(py::module_& m) {
                     "An invalid configuration value or argument."));
   static auto* checkpoint_error = new py::object(new_exception(
       m, "CheckpointError", py::make_tuple(*data_error), "A checkpoint that cannot be read."));
-  py::register_exception_translator([](std::exception_ptr p) {
-    const auto raise = [](const py::object& type, const DataError& e) {
-      py::object exc = type(e.what());
-      exc.attr("file") = e.file();
-      exc.attr("field") = e.field();
-      exc.attr("message") = e.message();
-      PyErr_SetObject(type.ptr(), exc.ptr());
-    };
-    try {
-      if (p) std::rethrow_exception(p);
-    } catch (const model::CheckpointError& e) {
-      raise(*checkpoint_error, e);
-    } catch (const ConfigError& e) {
-      raise(*config_error, e);
-    } catch (const StoreError& e) {
-      raise(*store_error, e);
-    } catch (const DataError& e) {
-      raise(*data_error, e);
-    } catch (const Error& e) {
-      PyErr_SetString(error->ptr(), e.what());
-    }
-  });
+  // pybind11's translator type takes the exception_ptr by value.
+  py::register_exception_translator(
+      [](std::exception_ptr p) {  // NOLINT(performance-unnecessary-value-param)
+        const auto raise = [](const py::object& type, const DataError& e) {
+          py::object exc = type(e.what());
+          exc.attr("file") = e.file();
+          exc.attr("field") = e.field();
+          exc.attr("message") = e.message();
+          PyErr_SetObject(type.ptr(), exc.ptr());
+        };
+        try {
+          if (p) std::rethrow_exception(p);
+        } catch (const model::CheckpointError& e) {
+          raise(*checkpoint_error, e);
+        } catch (const ConfigError& e) {
+          raise(*config_error, e);
+        } catch (const StoreError& e) {
+          raise(*store_error, e);
+        } catch (const DataError& e) {
+          raise(*data_error, e);
+        } catch (const Error& e) {
+          PyErr_SetString(error->ptr(), e.what());
+        }
+      });
 }
 
 }  // namespace dplan::python

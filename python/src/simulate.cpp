@@ -78,10 +78,9 @@ class PythonPlanner final : public sim::Planner {
     thread_state_.emplace();
     released_.emplace();
   }
-  ~PythonPlanner() override {
-    released_.reset();
-    thread_state_.reset();
-  }
+  // Members go in reverse order: the GIL is taken back (released_), then the thread state
+  // goes (thread_state_), on the worker thread that made the planner.
+  ~PythonPlanner() override = default;
   PythonPlanner(const PythonPlanner&) = delete;
   PythonPlanner& operator=(const PythonPlanner&) = delete;
   PythonPlanner(PythonPlanner&&) = delete;

@@ -56,11 +56,10 @@ scenario::AgentCategory category(ObjectType t) {
 }
 
 bool finite(const EgoState& e) {
-  for (double v : {e.time_s, e.x, e.y, e.heading, e.speed_mps, e.lateral_speed_mps, e.accel_mps2,
-                   e.yaw_rate, e.steering_angle}) {
-    if (!std::isfinite(v)) return false;
-  }
-  return true;
+  const std::initializer_list<double> values{e.time_s,     e.x,         e.y,
+                                             e.heading,    e.speed_mps, e.lateral_speed_mps,
+                                             e.accel_mps2, e.yaw_rate,  e.steering_angle};
+  return std::all_of(values.begin(), values.end(), [](double v) { return std::isfinite(v); });
 }
 
 }  // namespace

@@ -102,7 +102,7 @@ class Planner {
 
   /// The road network (replaces the previous one and clears the history). Throws
   /// dplan::ConfigError naming the lane for a lane with fewer than 2 points or a duplicate id.
-  void set_map(const RoadMap& map);
+  void set_map(const RoadMap& road);
   /// The lane groups to follow, in order (unknown ones are dropped, as the stack may send a
   /// longer route than the map it gave).
   void set_route(const std::vector<std::int64_t>& groups);
