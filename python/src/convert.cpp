@@ -11,7 +11,8 @@
 
 namespace dplan::python {
 
-py::object to_python(const nlohmann::json& j) {
+py::object to_python(const nlohmann::json& value) {
+  const nlohmann::json& j = value;
   using V = nlohmann::json::value_t;
   switch (j.type()) {
     case V::null:
@@ -118,7 +119,7 @@ py::object new_exception(py::module_& m, const char* name, const py::tuple& base
   const std::string qualified = std::string("dplan.") + name;
   PyObject* type = PyErr_NewExceptionWithDoc(qualified.c_str(), doc, bases.ptr(), nullptr);
   if (type == nullptr) throw py::error_already_set();
-  py::object t = py::reinterpret_steal<py::object>(type);
+  auto t = py::reinterpret_steal<py::object>(type);
   m.attr(name) = t;
   return t;
 }

@@ -3,7 +3,6 @@
 #include "dplan/core/version.hpp"
 
 PYBIND11_MODULE(_core, m) {
-  namespace py = pybind11;
   m.doc() =
       "dplan: scenario stores, features, closed-loop simulation with nuPlan's metrics and "
       "the Diffusion Planner, at C++ speed (docs/python.md)";

@@ -46,7 +46,8 @@ torch::Tensor stack_masks(const Samples& ss, const std::vector<std::uint8_t> Fea
 
 }  // namespace
 
-std::map<std::string, torch::Tensor> stack_samples(const Samples& ss, bool with_futures) {
+std::map<std::string, torch::Tensor> stack_samples(const Samples& samples, bool with_futures) {
+  const Samples& ss = samples;
   if (ss.empty()) throw Error("stack_samples: no samples");
   const FeatureDims& d = ss.front()->dims;
   for (const FeatureSample* s : ss) {

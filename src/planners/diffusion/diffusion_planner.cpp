@@ -175,6 +175,14 @@ void DiffusionPlanner::set_guidance(const std::vector<std::string>& specs, doubl
                                     const std::string& mode) {
 #ifdef DPLAN_HAVE_GUIDANCE
   std::unique_ptr<guidance::Guidance> g;
+  if (!specs.empty() && impl_->checkpoint.normalization.state.per_step) {
+    // Guidance converts with the per-step scales (StateNormalizer::position_scale), but with
+    // them it wrecks the closed loop: measured, collision + comfort,motion=0 on the shipped
+    // per-step model scored CLS 0.00 on 36 val scenarios (docs/guidance.md, "Which model").
+    throw ConfigError(config_.checkpoint, "normalization.state_per_step",
+                      "guidance is not supported with per-step output normalisation (measured: "
+                      "it drives the closed loop to CLS 0); use an official-output model");
+  }
   if (!specs.empty()) {
     g = std::make_unique<guidance::Guidance>(
         guidance::GuidanceConfig::from_specs(specs, scale, mode));

@@ -282,8 +282,8 @@ TEST_F(DiffusionPlannerTest, GuidanceLowersItsEnergyAndNeedsTheMapForTheDrivable
 }
 
 // A model with per-step output normalisation plans (its first points at the agents' current
-// states), guided too: guidance reads each point on its own scale.
-TEST_F(DiffusionPlannerTest, APerStepModelPlansFromTheCurrentStatesGuidedOrNot) {
+// states) but refuses guidance (measured: guided, it scores CLS 0 on val; docs/guidance.md).
+TEST_F(DiffusionPlannerTest, APerStepModelPlansFromTheCurrentStatesAndRefusesGuidance) {
   model::Checkpoint ck = model::load_checkpoint(checkpoint_);
   ck.normalization.state.per_step = true;
   const fs::path per_step = dir_.path() / "per-step.dpt";
@@ -306,10 +306,9 @@ TEST_F(DiffusionPlannerTest, APerStepModelPlansFromTheCurrentStatesGuidedOrNot) 
     return std::hypot(d.ego.front().x - sample.ego_pose.x, d.ego.front().y - sample.ego_pose.y);
   };
   EXPECT_LT(from_ego(p), from_ego(o));
-  planner.set_guidance({"collision", "comfort"});
-  const DiffusionPlan g = planner.plan_sample(sample, 3'000'000, &sc.map);
-  ASSERT_EQ(g.status, sim::PlanStatus::kOk) << g.message;
-  EXPECT_EQ(g.energies.size(), 2u);
+  c.guide = {"collision"};
+  EXPECT_THROW(DiffusionPlanner{c}, ConfigError);
+  EXPECT_THROW(planner.set_guidance({"comfort"}), ConfigError);
 }
 
 // Guidance's Gauss-Newton metric: one scale for the official normalisation, the per-step
