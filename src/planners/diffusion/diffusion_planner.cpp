@@ -45,6 +45,8 @@ class ThreadScope {
   }
   ThreadScope(const ThreadScope&) = delete;
   ThreadScope& operator=(const ThreadScope&) = delete;
+  ThreadScope(ThreadScope&&) = delete;
+  ThreadScope& operator=(ThreadScope&&) = delete;
 
  private:
   int before_;
