@@ -79,8 +79,9 @@ std::vector<std::string> without_option(const std::vector<std::string>& args,
 int launch_local_ranks(const LaunchSpec& spec) {
   if (spec.nproc < 1) throw ConfigError("launch", "nproc", "must be >= 1");
   if (in_distributed_environment())
-    throw Error("launch: already a rank of a data-parallel group (WORLD_SIZE is set); "
-                "start the ranks either with --nproc or with a launcher, not both");
+    throw Error(
+        "launch: already a rank of a data-parallel group (WORLD_SIZE is set); "
+        "start the ranks either with --nproc or with a launcher, not both");
   const int port = spec.master_port > 0 ? spec.master_port : free_port();
   std::vector<std::string> argv_store;
   argv_store.push_back(spec.executable);
@@ -95,7 +96,8 @@ int launch_local_ranks(const LaunchSpec& spec) {
   struct sigaction sa {};
   sa.sa_handler = &forward_signal;
   sigemptyset(&sa.sa_mask);
-  struct sigaction old_int {}, old_term {};
+  struct sigaction old_int {
+  }, old_term{};
   ::sigaction(SIGINT, &sa, &old_int);
   ::sigaction(SIGTERM, &sa, &old_term);
   auto restore = [&] {
@@ -125,9 +127,8 @@ int launch_local_ranks(const LaunchSpec& spec) {
         if (devnull >= 0) ::dup2(devnull, STDOUT_FILENO);
       }
       ::execv(spec.executable.c_str(), argv.data());
-      const std::string msg = "dplan: error: launch: exec " + spec.executable +
-                              " for rank " + std::to_string(r) + ": " + std::strerror(errno) +
-                              "\n";
+      const std::string msg = "dplan: error: launch: exec " + spec.executable + " for rank " +
+                              std::to_string(r) + ": " + std::strerror(errno) + "\n";
       (void)!::write(STDERR_FILENO, msg.data(), msg.size());
       ::_exit(127);
     }
