@@ -31,16 +31,6 @@ std::vector<geometry::Vec2> points(const std::vector<Point>& in) {
   return out;
 }
 
-// The centre line offset to the left (+) or right (-), for a lane given without a boundary.
-std::vector<geometry::Vec2> offset(const std::vector<geometry::Vec2>& c, double d) {
-  std::vector<geometry::Vec2> out;
-  for (std::size_t i = 0; i < c.size(); ++i) {
-    const geometry::Vec2 dir = (c[std::min(i + 1, c.size() - 1)] - c[i == 0 ? 0 : i - 1]);
-    out.push_back(c[i] + dir.normalized().left_normal() * d);
-  }
-  return out;
-}
-
 scenario::AgentCategory category(ObjectType t) {
   switch (t) {
     case ObjectType::kVehicle:
@@ -146,10 +136,11 @@ void Planner::set_map(const RoadMap& road) {
     const auto center = points(l.centerline);
     out.centerline = geometry::Polyline(center);
     out.left_boundary = geometry::Polyline(
-        l.left_boundary.size() >= 2 ? points(l.left_boundary) : offset(center, kDefaultHalfWidthM));
-    out.right_boundary =
-        geometry::Polyline(l.right_boundary.size() >= 2 ? points(l.right_boundary)
-                                                        : offset(center, -kDefaultHalfWidthM));
+        l.left_boundary.size() >= 2 ? points(l.left_boundary)
+                                    : geometry::offset_polyline(center, kDefaultHalfWidthM));
+    out.right_boundary = geometry::Polyline(
+        l.right_boundary.size() >= 2 ? points(l.right_boundary)
+                                     : geometry::offset_polyline(center, -kDefaultHalfWidthM));
     out.speed_limit_mps = l.speed_limit_mps;
     out.roadblock_id = l.group >= 0 ? impl_->roadblock_of_group.at(l.group) : scenario::kNoId;
     out.outgoing = l.successors;

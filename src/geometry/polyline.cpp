@@ -154,4 +154,24 @@ std::vector<Vec2> remove_duplicate_points(const std::vector<Vec2>& points, doubl
   return out;
 }
 
+std::vector<Vec2> offset_polyline(const std::vector<Vec2>& pts, double d) {
+  std::vector<Vec2> out;
+  const std::size_t n = pts.size();
+  out.reserve(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const Vec2 a = i > 0 ? (pts[i] - pts[i - 1]).normalized() : Vec2{};
+    const Vec2 b = i + 1 < n ? (pts[i + 1] - pts[i]).normalized() : Vec2{};
+    Vec2 dir = (a + b).normalized();
+    if (dir.norm() == 0.0) dir = i + 1 < n ? b : a;
+    double scale = 1.0;
+    if (i > 0 && i + 1 < n) {
+      // Mitre: keep the offset lines parallel to both segments, bounded for sharp corners.
+      const double c = std::max(0.5, dir.dot(b));
+      scale = 1.0 / c;
+    }
+    out.push_back(pts[i] + dir.left_normal() * (d * scale));
+  }
+  return out;
+}
+
 }  // namespace dplan::geometry

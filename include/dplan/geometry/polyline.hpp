@@ -70,4 +70,7 @@ class Polyline {
 /// Removes consecutive duplicates (closer than `eps` metres).
 std::vector<Vec2> remove_duplicate_points(const std::vector<Vec2>& points, double eps = 1e-6);
 
+/// A polyline offset sideways by `d` metres (> 0 left), mitred at the vertices.
+std::vector<Vec2> offset_polyline(const std::vector<Vec2>& pts, double d);
+
 }  // namespace dplan::geometry

@@ -38,8 +38,8 @@ BBox bounds_of(const std::vector<Vec2>& pts) {
 }
 
 Polygon band(const std::vector<Vec2>& center, double width) {
-  return geometry::polygon_from_boundaries(offset_polyline(center, 0.5 * width),
-                                           offset_polyline(center, -0.5 * width))
+  return geometry::polygon_from_boundaries(geometry::offset_polyline(center, 0.5 * width),
+                                           geometry::offset_polyline(center, -0.5 * width))
       .normalized();
 }
 
@@ -65,26 +65,6 @@ void keep_known(std::vector<ElementId>& ids, const std::unordered_set<ElementId>
 }
 
 }  // namespace
-
-std::vector<Vec2> offset_polyline(const std::vector<Vec2>& pts, double d) {
-  std::vector<Vec2> out;
-  const std::size_t n = pts.size();
-  out.reserve(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    const Vec2 a = i > 0 ? (pts[i] - pts[i - 1]).normalized() : Vec2{};
-    const Vec2 b = i + 1 < n ? (pts[i + 1] - pts[i]).normalized() : Vec2{};
-    Vec2 dir = (a + b).normalized();
-    if (dir.norm() == 0.0) dir = i + 1 < n ? b : a;
-    double scale = 1.0;
-    if (i > 0 && i + 1 < n) {
-      // Mitre: keep the offset lines parallel to both segments, bounded for sharp corners.
-      const double c = std::max(0.5, dir.dot(b));
-      scale = 1.0 / c;
-    }
-    out.push_back(pts[i] + dir.left_normal() * (d * scale));
-  }
-  return out;
-}
 
 struct WorldMap::Index {
   bgi::rtree<Value, bgi::quadratic<16>> tree;
@@ -155,8 +135,8 @@ WorldMap::WorldMap(const RoadNetwork& net, const std::string& name)
       l.type =
           sl.speed_mps >= 22.0 ? scenario::LaneType::kFreeway : scenario::LaneType::kSurfaceStreet;
       l.centerline = Polyline(sl.shape);
-      l.left_boundary = Polyline(offset_polyline(sl.shape, 0.5 * sl.width_m));
-      l.right_boundary = Polyline(offset_polyline(sl.shape, -0.5 * sl.width_m));
+      l.left_boundary = Polyline(geometry::offset_polyline(sl.shape, 0.5 * sl.width_m));
+      l.right_boundary = Polyline(geometry::offset_polyline(sl.shape, -0.5 * sl.width_m));
       l.polygon =
           geometry::polygon_from_boundaries(l.left_boundary.points(), l.right_boundary.points())
               .normalized();
@@ -181,8 +161,8 @@ WorldMap::WorldMap(const RoadNetwork& net, const std::string& name)
     l.is_connector = true;
     l.type = scenario::LaneType::kSurfaceStreet;
     l.centerline = Polyline(sc.shape);
-    l.left_boundary = Polyline(offset_polyline(sc.shape, 0.5 * sc.width_m));
-    l.right_boundary = Polyline(offset_polyline(sc.shape, -0.5 * sc.width_m));
+    l.left_boundary = Polyline(geometry::offset_polyline(sc.shape, 0.5 * sc.width_m));
+    l.right_boundary = Polyline(geometry::offset_polyline(sc.shape, -0.5 * sc.width_m));
     l.polygon =
         geometry::polygon_from_boundaries(l.left_boundary.points(), l.right_boundary.points())
             .normalized();

@@ -54,7 +54,4 @@ class WorldMap {
   std::unique_ptr<Index> index_;
 };
 
-/// A polyline offset sideways by `d` metres (> 0 left), mitred at the vertices.
-std::vector<Vec2> offset_polyline(const std::vector<Vec2>& pts, double d);
-
 }  // namespace dplan::world::detail
