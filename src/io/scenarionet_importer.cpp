@@ -285,33 +285,9 @@ std::vector<double> yaw_rates(const std::vector<AgentState>& track,
   return out;
 }
 
-}  // namespace
-
-std::vector<Scenario> ScenarioNetImporter::import_file_impl(const std::filesystem::path& path,
-                                                            ImportReport& report) {
-  const JsonDoc doc = JsonDoc::parse_file(path);
-  const std::string& file = doc.file();
-  const JsonRef root = doc.root();
-  if (!root.is_object()) root.fail("expected a JSON object (a ScenarioNet scenario)");
-
-  Scenario sc;
-  sc.source = "scenarionet";
-  sc.split = options_.split;
-  sc.tags = options_.tags;
-  sc.id = root["id"].id_string();
-  if (sc.id.empty()) root["id"].fail("empty scenario id");
-
-  const JsonRef meta = root["metadata"];
-  if (!meta.is_object()) meta.fail("expected an object");
-  sc.dataset = meta["dataset"].string();
-  const bool nuscenes = sc.dataset == "nuscenes";
-  if (auto m = meta.find("map"); m && !m->is_null()) sc.city = m->string();
-  if (auto v = root.find("version"); v && v->is_string()) {
-    sc.notes.push_back("format: ScenarioNet ScenarioDescription " + v->string() + " (" +
-                       sc.dataset + ")");
-  }
-
-  // ---- time base ----
+// A scene's time base: metadata.ts (strictly increasing), dt and the current step.
+std::vector<double> read_time_base(const JsonRef& root, const JsonRef& meta, Scenario& sc) {
+  const std::string& file = root.file();
   const JsonRef length = root["length"];
   const std::int64_t length_v = length.integer();
   if (length_v <= 0) length.fail("the scene has no steps");
@@ -354,39 +330,29 @@ std::vector<Scenario> ScenarioNetImporter::import_file_impl(const std::filesyste
     sc.current_step = 0;
     sc.notes.emplace_back("current step: 0 (metadata has no current_time_index)");
   }
+  return times;
+}
 
-  // ---- ego and local frame ----
-  const JsonRef tracks = root["tracks"];
-  if (!tracks.is_object()) tracks.fail("expected an object keyed by track id");
-  const JsonRef sdc = meta["sdc_id"];
-  const std::string sdc_id = sdc.id_string();
-  if (!tracks.has(sdc_id.c_str())) sdc.fail("names track '" + sdc_id + "', which is not in tracks");
-  const JsonRef ego_json = tracks[sdc_id];
-  Vec2 origin;
-  {
-    // The ego's position at the current step (else the nearest valid step), rounded to metres.
-    const RawTrack probe = read_track(sdc_id, ego_json, steps, Vec2{});
-    const auto ref = static_cast<std::size_t>(sc.current_step);
-    bool found = false;
-    for (std::size_t k = 0; k < steps && !found; ++k) {
-      for (std::size_t t : {ref + k, ref >= k ? ref - k : steps}) {
-        if (t < steps && probe.states[t].valid) {
-          origin = {std::round(probe.states[t].x), std::round(probe.states[t].y)};
-          found = true;
-          break;
-        }
+// The local frame's origin: the ego's position at the current step (else the nearest valid
+// step), rounded to metres.
+Vec2 local_origin(const JsonRef& ego_json, const std::string& sdc_id, std::size_t steps,
+                  int current_step) {
+  const RawTrack probe = read_track(sdc_id, ego_json, steps, Vec2{});
+  const auto ref = static_cast<std::size_t>(current_step);
+  for (std::size_t k = 0; k < steps; ++k) {
+    for (std::size_t t : {ref + k, ref >= k ? ref - k : steps}) {
+      if (t < steps && probe.states[t].valid) {
+        return {std::round(probe.states[t].x), std::round(probe.states[t].y)};
       }
     }
-    if (!found) {
-      ego_json["state"]["valid"].fail("the ego (sdc_id '" + sdc_id + "') has no valid step");
-    }
   }
-  std::string crs = sc.dataset + "-global";
-  if (nuscenes) crs = sc.city.empty() ? "nuscenes" : "nuscenes:" + sc.city;
-  if (sc.dataset == "waymo") crs = "womd-global";
-  sc.frame = {crs, origin.x, origin.y};
+  ego_json["state"]["valid"].fail("the ego (sdc_id '" + sdc_id + "') has no valid step");
+}
 
-  // ---- tracks ----
+// Every track but the ego into sc.tracks (integer source ids, as Waymo's, become track ids in
+// numeric order; others are numbered); returns the ego's.
+RawTrack add_tracks(Scenario& sc, const JsonRef& tracks, const std::string& sdc_id,
+                    std::size_t steps, const Vec2& origin, bool nuscenes) {
   std::vector<RawTrack> others;
   RawTrack ego;
   std::size_t gaps = 0;
@@ -401,7 +367,6 @@ std::vector<Scenario> ScenarioNetImporter::import_file_impl(const std::filesyste
       others.push_back(std::move(tr));
     }
   });
-  // Integer source ids (Waymo) become track ids, in numeric order; others are numbered.
   const bool numeric = std::all_of(others.begin(), others.end(), [](const RawTrack& t) {
     return canonical_integer(t.source_id);
   });
@@ -429,150 +394,166 @@ std::vector<Scenario> ScenarioNetImporter::import_file_impl(const std::filesyste
     sc.notes.push_back(fmt::format(
         "tracks: {} tracks have gaps (invalid steps between valid ones); kept invalid", gaps));
   }
+  return ego;
+}
 
-  // ---- ego states ----
-  {
-    std::vector<double> l, w, h;
-    for (const AgentState& s : ego.states) {
-      if (!s.valid) continue;
-      l.push_back(s.length);
-      w.push_back(s.width);
-      h.push_back(s.height);
-    }
-    double length_m = median(l);
-    double width_m = median(w);
-    const double height_m = median(h);
-    if (ego.category == AgentCategory::kVehicle && length_m < width_m) {
-      // ScenarioNet's nuScenes converter stores the ego size as [l, w, h] where nuScenes (and
-      // the converter) read [w, l, h], so its ego is 1.73 m long and 4.08 m wide.
-      std::swap(length_m, width_m);
-      for (AgentState& s : ego.states) std::swap(s.length, s.width);
-      sc.notes.push_back(
-          fmt::format("ego: the file gives a box shorter than it is wide; length and width swapped "
-                      "back to {:.2f} x {:.2f} m",
-                      length_m, width_m));
-      report.infer(file, sc.id,
-                   "ego length and width swapped (the source's box is wider than long)");
-    }
-    if (!(length_m > 0.0) || !(width_m > 0.0)) {
-      ego_json["state"]["length"].fail("the ego's box has no positive length and width");
-    }
-    sc.ego.vehicle = vehicle_from_box(length_m, width_m, height_m);
-    sc.ego.source_id = sdc_id;
-    if (ego.category != AgentCategory::kVehicle) {
-      sc.notes.push_back("ego: the ego track is a " + ego.type + ", not a vehicle");
-    }
-    if (nuscenes) {
-      // nuScenes ego poses are the ego body frame, whose origin is the rear axle (the IMU), not
-      // the box centre: move them to the centre, which ego_states_from_track expects.
-      const double back = sc.ego.vehicle.rear_axle_to_center_m();
-      const auto omega = yaw_rates(ego.states, times);
-      for (std::size_t t = 0; t < steps; ++t) {
-        AgentState& s = ego.states[t];
-        if (!s.valid) continue;
-        const Vec2 forward{std::cos(s.heading), std::sin(s.heading)};
-        const Vec2 left{-forward.y, forward.x};
-        s.x += back * forward.x;
-        s.y += back * forward.y;
-        s.vx += omega[t] * back * left.x;
-        s.vy += omega[t] * back * left.y;
-      }
-      sc.notes.emplace_back(
-          "ego: nuScenes ego poses are at the rear axle (the ego body frame's origin); used as the "
-          "rear axle");
-    }
-    sc.ego.states = ego_states_from_track(ego.states, sc.ego.vehicle, times);
+// The ego's vehicle (its median box, nuScenes' swapped size undone) and its states (nuScenes'
+// rear-axle poses moved to the box centre first).
+void set_ego(Scenario& sc, RawTrack ego, const JsonRef& ego_json, const std::vector<double>& times,
+             bool nuscenes, ImportReport& report) {
+  std::vector<double> l, w, h;
+  for (const AgentState& s : ego.states) {
+    if (!s.valid) continue;
+    l.push_back(s.length);
+    w.push_back(s.width);
+    h.push_back(s.height);
   }
+  double length_m = median(l);
+  double width_m = median(w);
+  const double height_m = median(h);
+  if (ego.category == AgentCategory::kVehicle && length_m < width_m) {
+    // ScenarioNet's nuScenes converter stores the ego size as [l, w, h] where nuScenes (and
+    // the converter) read [w, l, h], so its ego is 1.73 m long and 4.08 m wide.
+    std::swap(length_m, width_m);
+    for (AgentState& s : ego.states) std::swap(s.length, s.width);
+    sc.notes.push_back(
+        fmt::format("ego: the file gives a box shorter than it is wide; length and width swapped "
+                    "back to {:.2f} x {:.2f} m",
+                    length_m, width_m));
+    report.infer(ego_json.file(), sc.id,
+                 "ego length and width swapped (the source's box is wider than long)");
+  }
+  if (!(length_m > 0.0) || !(width_m > 0.0)) {
+    ego_json["state"]["length"].fail("the ego's box has no positive length and width");
+  }
+  sc.ego.vehicle = vehicle_from_box(length_m, width_m, height_m);
+  sc.ego.source_id = ego.source_id;
+  if (ego.category != AgentCategory::kVehicle) {
+    sc.notes.push_back("ego: the ego track is a " + ego.type + ", not a vehicle");
+  }
+  if (nuscenes) {
+    // nuScenes ego poses are the ego body frame, whose origin is the rear axle (the IMU), not
+    // the box centre: move them to the centre, which ego_states_from_track expects.
+    const double back = sc.ego.vehicle.rear_axle_to_center_m();
+    const auto omega = yaw_rates(ego.states, times);
+    for (std::size_t t = 0; t < ego.states.size(); ++t) {
+      AgentState& s = ego.states[t];
+      if (!s.valid) continue;
+      const Vec2 forward{std::cos(s.heading), std::sin(s.heading)};
+      const Vec2 left{-forward.y, forward.x};
+      s.x += back * forward.x;
+      s.y += back * forward.y;
+      s.vx += omega[t] * back * left.x;
+      s.vy += omega[t] * back * left.y;
+    }
+    sc.notes.emplace_back(
+        "ego: nuScenes ego poses are at the rear axle (the ego body frame's origin); used as the "
+        "rear axle");
+  }
+  sc.ego.states = ego_states_from_track(ego.states, sc.ego.vehicle, times);
+}
 
-  // ---- map ----
-  RawMap raw;
-  raw.name = sc.city;
+// What the map reader counted, for the scenario's notes.
+struct MapCounts {
   std::size_t speed_bumps = 0;
   std::size_t polygon_lanes = 0;
   std::size_t plain_lanes = 0;
   std::size_t given_topology = 0;
   std::size_t edge_outlines = 0;
-  const JsonRef features = root["map_features"];
+};
+
+// One lane feature: centreline, outline, speed limit, widths and (Waymo) topology.
+RawLane read_lane(const std::string& fid, const JsonRef& f, scenario::LaneType type,
+                  const Vec2& origin, bool nuscenes, const std::string& scenario_id,
+                  ImportReport& report, MapCounts& counts) {
+  const std::string& file = f.file();
+  RawLane l;
+  l.source_id = fid;
+  l.type = type;
+  l.centerline = read_points(f["polyline"], origin, "polyline");
+  if (auto poly = f.find("polygon")) {
+    auto pts = read_points(*poly, origin, "polygon");
+    if (pts.size() >= 3) {
+      l.polygon = geometry::Polygon{std::move(pts), {}};
+    } else {
+      report.skip(file, scenario_id, "lane " + fid + ": polygon with fewer than 3 points ignored");
+    }
+  }
+  if (nuscenes) {
+    // ScenarioNet writes the outline of nuScenes' `lane` layer and none for `lane_connector`.
+    l.is_connector = !f.has("polygon");
+    ++(f.has("polygon") ? counts.polygon_lanes : counts.plain_lanes);
+  } else {
+    double limit = 0.0;
+    if (auto kmh = f.find("speed_limit_kmh"); kmh && !kmh->is_null()) {
+      limit = kmh->number() / 3.6;
+    }
+    auto mph = f.find("speed_limit_mph");
+    if (!(limit > 0.0) && mph && !mph->is_null()) limit = mph->number() * kMphToMps;
+    if (limit > 0.0) l.speed_limit_mps = limit;
+  }
+  if (auto w = f.find("width")) {
+    if (!w->is_array() || w->size() != l.centerline.size()) {
+      w->fail(fmt::format("expected {} rows (one per polyline point)", l.centerline.size()));
+    }
+    const json& raw_w = w->raw();
+    for (std::size_t k = 0; k < raw_w.size(); ++k) {
+      auto where = [&]() { return fmt::format("{}[{}]", w->path(), k); };
+      if (!raw_w[k].is_array() || raw_w[k].size() != 2) {
+        throw DataError(file, where(), "expected [left, right] distances");
+      }
+      const double left = number_at(raw_w[k][0], file, [&] { return where() + "[0]"; });
+      const double right = number_at(raw_w[k][1], file, [&] { return where() + "[1]"; });
+      if (left < 0.0 || right < 0.0) throw DataError(file, where(), "negative lane width");
+      l.left_width_m.push_back(left);
+      l.right_width_m.push_back(right);
+    }
+  }
+  if (f.has("entry_lanes") || f.has("exit_lanes")) {
+    l.has_topology = true;
+    ++counts.given_topology;
+    if (auto e = f.find("entry_lanes")) l.entry_lanes = read_ids(*e);
+    if (auto e = f.find("exit_lanes")) l.exit_lanes = read_ids(*e);
+    for (const char* key : {"left_neighbor", "right_neighbor"}) {
+      auto n = f.find(key);
+      if (!n) continue;
+      auto& out = key[0] == 'l' ? l.left_neighbors : l.right_neighbors;
+      n->for_each(
+          [&](std::size_t, const JsonRef& v) { out.push_back(v["feature_id"].id_string()); });
+    }
+  }
+  return l;
+}
+
+// Every map feature but the signals into `raw`; unknown types throw, unusable ones are skipped.
+void read_map_features(RawMap& raw, const JsonRef& features, const Vec2& origin, bool nuscenes,
+                       const std::string& scenario_id, ImportReport& report, MapCounts& counts) {
+  const std::string& file = features.file();
   features.for_each_member([&](const std::string& fid, const JsonRef& f) {
     const JsonRef type_ref = f["type"];
     const std::string type = type_ref.string();
     if (const auto lt = lane_type(type)) {
-      RawLane l;
-      l.source_id = fid;
-      l.type = *lt;
-      l.centerline = read_points(f["polyline"], origin, "polyline");
-      if (auto poly = f.find("polygon")) {
-        auto pts = read_points(*poly, origin, "polygon");
-        if (pts.size() >= 3) {
-          l.polygon = geometry::Polygon{std::move(pts), {}};
-        } else {
-          report.skip(file, sc.id, "lane " + fid + ": polygon with fewer than 3 points ignored");
-        }
-      }
-      if (nuscenes) {
-        // ScenarioNet writes the outline of nuScenes' `lane` layer and none for `lane_connector`.
-        l.is_connector = !f.has("polygon");
-        ++(f.has("polygon") ? polygon_lanes : plain_lanes);
-      } else {
-        double limit = 0.0;
-        if (auto kmh = f.find("speed_limit_kmh"); kmh && !kmh->is_null()) {
-          limit = kmh->number() / 3.6;
-        }
-        auto mph = f.find("speed_limit_mph");
-        if (!(limit > 0.0) && mph && !mph->is_null()) limit = mph->number() * kMphToMps;
-        if (limit > 0.0) l.speed_limit_mps = limit;
-      }
-      if (auto w = f.find("width")) {
-        if (!w->is_array() || w->size() != l.centerline.size()) {
-          w->fail(fmt::format("expected {} rows (one per polyline point)", l.centerline.size()));
-        }
-        const json& raw_w = w->raw();
-        for (std::size_t k = 0; k < raw_w.size(); ++k) {
-          auto where = [&]() { return fmt::format("{}[{}]", w->path(), k); };
-          if (!raw_w[k].is_array() || raw_w[k].size() != 2) {
-            throw DataError(file, where(), "expected [left, right] distances");
-          }
-          const double left = number_at(raw_w[k][0], file, [&] { return where() + "[0]"; });
-          const double right = number_at(raw_w[k][1], file, [&] { return where() + "[1]"; });
-          if (left < 0.0 || right < 0.0) throw DataError(file, where(), "negative lane width");
-          l.left_width_m.push_back(left);
-          l.right_width_m.push_back(right);
-        }
-      }
-      if (f.has("entry_lanes") || f.has("exit_lanes")) {
-        l.has_topology = true;
-        ++given_topology;
-        if (auto e = f.find("entry_lanes")) l.entry_lanes = read_ids(*e);
-        if (auto e = f.find("exit_lanes")) l.exit_lanes = read_ids(*e);
-        for (const char* key : {"left_neighbor", "right_neighbor"}) {
-          auto n = f.find(key);
-          if (!n) continue;
-          auto& out = key[0] == 'l' ? l.left_neighbors : l.right_neighbors;
-          n->for_each(
-              [&](std::size_t, const JsonRef& v) { out.push_back(v["feature_id"].id_string()); });
-        }
-      }
-      raw.lanes.push_back(std::move(l));
+      raw.lanes.push_back(read_lane(fid, f, *lt, origin, nuscenes, scenario_id, report, counts));
     } else if (starts_with(type, "ROAD_LINE_") || starts_with(type, "ROAD_EDGE_")) {
       auto line = f.find("polyline");
       auto pts = line ? read_points(*line, origin, "polyline")
                       : read_points(f["polygon"], origin, "polygon");
       if (!line && pts.size() >= 3) pts.push_back(pts.front());  // an outline: close it
       if (pts.size() < 2) {
-        report.skip(file, sc.id,
+        report.skip(file, scenario_id,
                     fmt::format("map feature {} ({}): a single point, not a line", fid, type));
         return;
       }
       scenario::RoadLineType lt = road_line_type(type);
       if (nuscenes && starts_with(fid, "boundary_")) {
         lt = scenario::RoadLineType::kRoadEdge;  // the drivable-area outline, typed as a white line
-        ++edge_outlines;
+        ++counts.edge_outlines;
       }
       raw.road_lines.push_back({fid, lt, std::move(pts)});
     } else if (type == "CROSSWALK" || type == "DRIVEWAY") {
       auto pts = read_points(f["polygon"], origin, "polygon");
       if (pts.size() < 3) {
-        report.skip(file, sc.id,
+        report.skip(file, scenario_id,
                     fmt::format("map feature {} ({}): fewer than 3 points", fid, type));
         return;
       }
@@ -593,61 +574,123 @@ std::vector<Scenario> ScenarioNetImporter::import_file_impl(const std::filesyste
       }
       raw.stop_signs.push_back(std::move(s));
     } else if (type == "SPEED_BUMP") {
-      ++speed_bumps;  // on the road surface; not a map layer of nuPlan's
+      ++counts.speed_bumps;  // on the road surface; not a map layer of nuPlan's
     } else {
       type_ref.fail("unknown map feature type '" + type + "'");
     }
   });
+}
+
+// The map's notes: how nuScenes lanes were told from connectors, or how much topology was given.
+void note_map(Scenario& sc, const RawMap& raw, const MapCounts& counts, bool nuscenes,
+              const std::string& file, ImportReport& report) {
   if (nuscenes) {
     sc.notes.push_back(fmt::format(
         "map: {} nuScenes lanes with a polygon imported as lanes and {} without one as lane "
         "connectors (ScenarioNet's nuScenes converter writes the outline for the 'lane' layer "
         "and none for 'lane_connector'); topology inferred from lane endpoints",
-        polygon_lanes, plain_lanes));
+        counts.polygon_lanes, counts.plain_lanes));
     sc.notes.emplace_back(
         "map: speed_limit_kmh 100 on nuScenes connectors is a converter placeholder; no speed "
         "limits");
-    if (edge_outlines > 0) {
+    if (counts.edge_outlines > 0) {
       sc.notes.push_back(
           fmt::format("map: {} 'boundary_*' lines (the drivable-area outline, typed "
                       "ROAD_LINE_SOLID_SINGLE_WHITE) imported as road edges",
-                      edge_outlines));
+                      counts.edge_outlines));
     }
     report.infer(file, sc.id,
                  "nuScenes lanes vs lane connectors told apart by the presence of a polygon");
-  } else if (given_topology < raw.lanes.size()) {
+  } else if (counts.given_topology < raw.lanes.size()) {
     sc.notes.push_back(
         fmt::format("map: {} of {} lanes without entry/exit lanes; their topology inferred",
-                    raw.lanes.size() - given_topology, raw.lanes.size()));
+                    raw.lanes.size() - counts.given_topology, raw.lanes.size()));
   }
+}
 
-  // ---- traffic lights (lane id -> states) ----
+// The traffic lights (lane id -> states per step); their lanes are marked signalised in `raw`.
+std::vector<RawSignal> read_signals(const JsonRef& root, std::size_t steps, RawMap& raw,
+                                    const std::string& scenario_id, ImportReport& report) {
+  const std::string& file = root.file();
   std::vector<RawSignal> signals;
-  if (auto dms = root.find("dynamic_map_states"); dms && !dms->is_null()) {
-    dms->for_each_member([&](const std::string& key, const JsonRef& v) {
-      if (auto type = v.find("type"); type && type->string() != "TRAFFIC_LIGHT") {
-        report.skip(file, sc.id,
-                    "dynamic map state " + key + ": type '" + type->string() + "' not imported");
-        return;
-      }
-      const JsonRef states = steps_array(v["state"], "object_state", steps);
-      RawSignal s{key, std::vector<scenario::TrafficLightState>(
-                           steps, scenario::TrafficLightState::kUnknown)};
-      if (auto lane = v.find("lane"); lane && !lane->is_null()) s.lane = lane->id_string();
-      for (std::size_t t = 0; t < steps; ++t) {
-        s.states[t] = signal_state(states.raw()[t], file,
-                                   [&] { return fmt::format("{}[{}]", states.path(), t); });
-      }
-      raw.signalised_lanes.push_back(s.lane);
-      signals.push_back(std::move(s));
-    });
+  auto dms = root.find("dynamic_map_states");
+  if (!dms || dms->is_null()) return signals;
+  dms->for_each_member([&](const std::string& key, const JsonRef& v) {
+    if (auto type = v.find("type"); type && type->string() != "TRAFFIC_LIGHT") {
+      report.skip(file, scenario_id,
+                  "dynamic map state " + key + ": type '" + type->string() + "' not imported");
+      return;
+    }
+    const JsonRef states = steps_array(v["state"], "object_state", steps);
+    RawSignal s{key, std::vector<scenario::TrafficLightState>(
+                         steps, scenario::TrafficLightState::kUnknown)};
+    if (auto lane = v.find("lane"); lane && !lane->is_null()) s.lane = lane->id_string();
+    for (std::size_t t = 0; t < steps; ++t) {
+      s.states[t] = signal_state(states.raw()[t], file,
+                                 [&] { return fmt::format("{}[{}]", states.path(), t); });
+    }
+    raw.signalised_lanes.push_back(s.lane);
+    signals.push_back(std::move(s));
+  });
+  return signals;
+}
+
+}  // namespace
+
+std::vector<Scenario> ScenarioNetImporter::import_file_impl(const std::filesystem::path& path,
+                                                            ImportReport& report) {
+  const JsonDoc doc = JsonDoc::parse_file(path);
+  const std::string& file = doc.file();
+  const JsonRef root = doc.root();
+  if (!root.is_object()) root.fail("expected a JSON object (a ScenarioNet scenario)");
+
+  Scenario sc;
+  sc.source = "scenarionet";
+  sc.split = options_.split;
+  sc.tags = options_.tags;
+  sc.id = root["id"].id_string();
+  if (sc.id.empty()) root["id"].fail("empty scenario id");
+
+  const JsonRef meta = root["metadata"];
+  if (!meta.is_object()) meta.fail("expected an object");
+  sc.dataset = meta["dataset"].string();
+  const bool nuscenes = sc.dataset == "nuscenes";
+  if (auto m = meta.find("map"); m && !m->is_null()) sc.city = m->string();
+  if (auto v = root.find("version"); v && v->is_string()) {
+    sc.notes.push_back("format: ScenarioNet ScenarioDescription " + v->string() + " (" +
+                       sc.dataset + ")");
   }
+  const std::vector<double> times = read_time_base(root, meta, sc);
+  const std::size_t steps = times.size();
+
+  const JsonRef tracks = root["tracks"];
+  if (!tracks.is_object()) tracks.fail("expected an object keyed by track id");
+  const JsonRef sdc = meta["sdc_id"];
+  const std::string sdc_id = sdc.id_string();
+  if (!tracks.has(sdc_id.c_str())) sdc.fail("names track '" + sdc_id + "', which is not in tracks");
+  const JsonRef ego_json = tracks[sdc_id];
+  const Vec2 origin = local_origin(ego_json, sdc_id, steps, sc.current_step);
+  std::string crs = sc.dataset + "-global";
+  if (nuscenes) crs = sc.city.empty() ? "nuscenes" : "nuscenes:" + sc.city;
+  if (sc.dataset == "waymo") crs = "womd-global";
+  sc.frame = {crs, origin.x, origin.y};
+
+  RawTrack ego = add_tracks(sc, tracks, sdc_id, steps, origin, nuscenes);
+  set_ego(sc, std::move(ego), ego_json, times, nuscenes, report);
+
+  RawMap raw;
+  raw.name = sc.city;
+  MapCounts counts;
+  read_map_features(raw, root["map_features"], origin, nuscenes, sc.id, report, counts);
+  note_map(sc, raw, counts, nuscenes, file, report);
+  std::vector<RawSignal> signals = read_signals(root, steps, raw, sc.id, report);
 
   LaneInferenceOptions lopt;
   lopt.default_lane_width_m = options_.default_lane_width_m;
-  if (speed_bumps > 0) {
-    sc.notes.push_back(fmt::format("map: {} speed bumps not imported", speed_bumps));
-    report.skip(file, sc.id, fmt::format("{} speed bumps (no such map layer)", speed_bumps));
+  if (counts.speed_bumps > 0) {
+    sc.notes.push_back(fmt::format("map: {} speed bumps not imported", counts.speed_bumps));
+    report.skip(file, sc.id,
+                fmt::format("{} speed bumps (no such map layer)", counts.speed_bumps));
   }
   attach_inferred_map(sc, raw, std::move(signals), lopt, report, file);
   return {std::move(sc)};
