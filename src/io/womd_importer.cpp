@@ -103,42 +103,8 @@ scenario::TrafficLightState signal_state(const std::string& s, const JsonRef& wh
   where.fail("unknown traffic-light state '" + s + "'");
 }
 
-}  // namespace
-
-std::vector<Scenario> WomdImporter::import_file_impl(const std::filesystem::path& path,
-                                                     ImportReport& report) {
-  const JsonDoc doc = JsonDoc::parse_file(path);
-  const std::string& file = doc.file();
-  const JsonRef root = doc.root();
-  if (!root.is_object()) root.fail("expected a JSON object (a WOMD scene)");
-  const JsonRef objects = root["objects"];
-  const JsonRef roads = root["roads"];
-  if (!objects.is_array()) objects.fail("expected an array");
-  if (!roads.is_array()) roads.fail("expected an array");
-  if (objects.size() == 0) objects.fail("scene has no objects (the ego is one of them)");
-
-  Scenario sc;
-  sc.source = "womd";
-  sc.dataset = "waymo";
-  sc.split = options_.split;
-  sc.tags = options_.tags;
-  sc.dt_s = kDt;
-
-  // ---- variant and id ----
-  const Variant variant = root.has("metadata")      ? Variant::kGpudriveV2
-                          : root.has("scenario_id") ? Variant::kGpudriveV1
-                                                    : Variant::kNocturne;
-  if (auto sid = root.find("scenario_id")) {
-    sc.id = sid->id_string();
-    if (sc.id.empty()) sid->fail("empty scenario id");
-  } else {
-    sc.id = scenario::sha256_hex(doc.bytes()).substr(0, 16);
-    sc.notes.emplace_back(
-        "id: the file has no scenario_id; id = first 16 hex digits of its SHA-256");
-  }
-  sc.notes.push_back(std::string("format: ") + to_string(variant));
-
-  // ---- steps ----
+// The scene's number of steps: objects[0]'s, which every object's arrays must share.
+std::size_t scene_steps(const JsonRef& objects) {
   const std::size_t steps = objects[std::size_t{0}]["position"].size();
   if (steps == 0) objects[std::size_t{0}]["position"].fail("trajectory has no steps");
   for (std::size_t i = 0; i < objects.size(); ++i) {
@@ -151,8 +117,12 @@ std::vector<Scenario> WomdImporter::import_file_impl(const std::filesystem::path
       }
     }
   }
+  return steps;
+}
 
-  // ---- ego ----
+// The ego's object index: metadata.sdc_track_index, else the last object (noted as inferred).
+std::size_t ego_object_index(const JsonRef& root, const JsonRef& objects, Scenario& sc,
+                             ImportReport& report) {
   std::size_t ego_index = objects.size() - 1;
   if (auto meta = root.find("metadata"); meta && meta->has("sdc_track_index")) {
     const JsonRef idx = (*meta)["sdc_track_index"];
@@ -160,17 +130,23 @@ std::vector<Scenario> WomdImporter::import_file_impl(const std::filesystem::path
     if (v < 0 || static_cast<std::size_t>(v) >= objects.size()) {
       idx.fail(fmt::format("index {} out of range (the scene has {} objects)", v, objects.size()));
     }
-    ego_index = static_cast<std::size_t>(v);
-  } else {
-    sc.ego.inferred = true;
-    sc.notes.push_back(fmt::format(
-        "ego: not marked in the file; inferred as the last object (index {}), the convention of "
-        "every WOMD file that does mark it",
-        ego_index));
-    report.infer(file, sc.id, fmt::format("ego inferred as the last object (index {})", ego_index));
+    return static_cast<std::size_t>(v);
   }
+  sc.ego.inferred = true;
+  sc.notes.push_back(fmt::format(
+      "ego: not marked in the file; inferred as the last object (index {}), the convention of "
+      "every WOMD file that does mark it",
+      ego_index));
+  report.infer(root.file(), sc.id,
+               fmt::format("ego inferred as the last object (index {})", ego_index));
+  return ego_index;
+}
 
-  // ---- heading unit, from the file itself ----
+// Radians per heading unit, told from the file itself: the unit whose headings match the
+// velocity direction of moving vehicles, else |heading| beyond 2 pi, else the variant's rule.
+double heading_scale(const JsonRef& objects, std::size_t steps, Variant variant, Scenario& sc,
+                     ImportReport& report) {
+  const std::string& file = objects.file();
   double err_deg = 0.0;
   double err_rad = 0.0;
   std::size_t samples = 0;
@@ -218,119 +194,128 @@ std::vector<Scenario> WomdImporter::import_file_impl(const std::filesystem::path
   }
   sc.notes.push_back(std::string("heading unit: ") + (degrees ? "degrees" : "radians") + " (" +
                      unit_reason + ")");
-  const double heading_scale = degrees ? geometry::kPi / 180.0 : 1.0;
+  return degrees ? geometry::kPi / 180.0 : 1.0;
+}
 
-  // ---- local frame: the ego's position at the WOMD "current" step ----
-  sc.current_step = static_cast<int>(std::min<std::size_t>(kWomdCurrentStep, steps - 1));
-  Vec2 origin;
-  {
-    const json& ego = objects[ego_index].raw();
-    auto ref = static_cast<std::size_t>(sc.current_step);
-    bool found = false;
-    for (std::size_t k = 0; k < steps && !found; ++k) {
-      // Nearest valid step to the current one.
-      for (std::size_t t : {ref + k, ref >= k ? ref - k : steps}) {
-        if (t < steps && ego["valid"][t].is_boolean() && ego["valid"][t].get<bool>()) {
-          origin = {std::round(loose_number(ego["position"][t]["x"])),
-                    std::round(loose_number(ego["position"][t]["y"]))};
-          found = std::isfinite(origin.x) && std::isfinite(origin.y);
-          if (found) break;
-        }
+// The local frame's origin: the ego's position at the nearest valid step to the current one,
+// rounded to metres.
+Vec2 local_origin(const JsonRef& ego_object, std::size_t steps, int current_step) {
+  const json& ego = ego_object.raw();
+  const auto ref = static_cast<std::size_t>(current_step);
+  for (std::size_t k = 0; k < steps; ++k) {
+    for (std::size_t t : {ref + k, ref >= k ? ref - k : steps}) {
+      if (t < steps && ego["valid"][t].is_boolean() && ego["valid"][t].get<bool>()) {
+        const Vec2 origin{std::round(loose_number(ego["position"][t]["x"])),
+                          std::round(loose_number(ego["position"][t]["y"]))};
+        if (std::isfinite(origin.x) && std::isfinite(origin.y)) return origin;
       }
     }
-    if (!found) objects[ego_index]["valid"].fail("the ego has no valid step");
   }
-  sc.frame = {"womd-global", origin.x, origin.y};
+  ego_object["valid"].fail("the ego has no valid step");
+}
 
-  // ---- objects ----
+AgentCategory object_category(const JsonRef& o, const std::string& type) {
+  if (type == "vehicle") return AgentCategory::kVehicle;
+  if (type == "pedestrian") return AgentCategory::kPedestrian;
+  if (type == "cyclist") return AgentCategory::kBicycle;
+  o["type"].fail("unknown object type '" + type + "' (expected vehicle, pedestrian or cyclist)");
+}
+
+// What every object shares with the frame it is read into.
+struct ObjectFrame {
+  std::size_t steps = 0;
+  Vec2 origin;
+  double heading_scale = 1.0;
+};
+
+// Object i's track in the local frame. Steps marked valid that hold the filler value are marked
+// invalid (and reported); `filler` takes the first invalid step's x, the file's filler value.
+scenario::Track read_object(const JsonRef& o, std::size_t i, const ObjectFrame& frame,
+                            const std::string& scenario_id, ImportReport& report,
+                            double& filler) {
+  const std::string& file = o.file();
+  scenario::Track tr;
+  tr.category = object_category(o, o["type"].string());
+  const double length = o["length"].number();
+  const double width = o["width"].number();
+  const double height = o.has("height") ? o["height"].number() : 0.0;
+  if (length < 0.0 || width < 0.0 || height < 0.0) o.fail("negative box size");
+  tr.id = static_cast<std::int64_t>(i);
+  tr.source_id = o.has("id") ? o["id"].id_string() : std::to_string(i);
+  tr.states.resize(frame.steps);
+  const json& pos = o.raw()["position"];
+  const json& vel = o.raw()["velocity"];
+  const json& hed = o.raw()["heading"];
+  const json& val = o.raw()["valid"];
+  std::size_t repaired = 0;
+  for (std::size_t t = 0; t < frame.steps; ++t) {
+    auto where = [&](const char* f) {
+      return [&, f]() { return fmt::format("objects[{}].{}[{}]", i, f, t); };
+    };
+    if (!val[t].is_boolean()) throw DataError(file, where("valid")(), "expected true/false");
+    AgentState& s = tr.states[t];
+    if (!val[t].get<bool>()) {
+      if (std::isnan(filler) && pos[t].is_object()) filler = loose_number(pos[t].value("x", json()));
+      continue;
+    }
+    if (!pos[t].is_object() || !vel[t].is_object())
+      throw DataError(file, where("position")(), "expected a point");
+    const double x = number_at(pos[t].value("x", json()), file, where("position"));
+    const double y = number_at(pos[t].value("y", json()), file, where("position"));
+    if (x == -10000.0 && y == -10000.0) {  // filler at a step marked valid: not a real state
+      ++repaired;
+      continue;
+    }
+    s.x = x - frame.origin.x;
+    s.y = y - frame.origin.y;
+    s.vx = number_at(vel[t].value("x", json()), file, where("velocity"));
+    s.vy = number_at(vel[t].value("y", json()), file, where("velocity"));
+    s.heading =
+        geometry::wrap_angle(number_at(hed[t], file, where("heading")) * frame.heading_scale);
+    s.length = length;
+    s.width = width;
+    s.height = height;
+    s.valid = true;
+  }
+  if (repaired > 0) {
+    report.skip(
+        file, scenario_id,
+        fmt::format("objects[{}]: {} steps marked valid hold the filler value; marked invalid", i,
+                    repaired));
+  }
+  return tr;
+}
+
+// Every object into sc.tracks but the ego, whose box becomes sc.ego's vehicle; returns the ego's
+// states (in the local frame, at the box centre).
+std::vector<AgentState> add_objects(Scenario& sc, const JsonRef& objects, std::size_t ego_index,
+                                    const ObjectFrame& frame, ImportReport& report) {
   double filler = std::numeric_limits<double>::quiet_NaN();
   std::vector<AgentState> ego_track;
   for (std::size_t i = 0; i < objects.size(); ++i) {
     const JsonRef o = objects[i];
-    const std::string type = o["type"].string();
-    AgentCategory cat = AgentCategory::kVehicle;  // fail() below throws for any other type
-    if (type == "vehicle")
-      cat = AgentCategory::kVehicle;
-    else if (type == "pedestrian")
-      cat = AgentCategory::kPedestrian;
-    else if (type == "cyclist")
-      cat = AgentCategory::kBicycle;
-    else
-      o["type"].fail("unknown object type '" + type +
-                     "' (expected vehicle, pedestrian or cyclist)");
-    const double length = o["length"].number();
-    const double width = o["width"].number();
-    const double height = o.has("height") ? o["height"].number() : 0.0;
-    if (length < 0.0 || width < 0.0 || height < 0.0) o.fail("negative box size");
-    scenario::Track tr;
-    tr.id = static_cast<std::int64_t>(i);
-    tr.source_id = o.has("id") ? o["id"].id_string() : std::to_string(i);
-    tr.category = cat;
-    tr.states.resize(steps);
-    const json& pos = o.raw()["position"];
-    const json& vel = o.raw()["velocity"];
-    const json& hed = o.raw()["heading"];
-    const json& val = o.raw()["valid"];
-    std::size_t repaired = 0;
-    for (std::size_t t = 0; t < steps; ++t) {
-      auto where = [&](const char* f) {
-        return [&, f]() { return fmt::format("objects[{}].{}[{}]", i, f, t); };
-      };
-      if (!val[t].is_boolean()) throw DataError(file, where("valid")(), "expected true/false");
-      AgentState& s = tr.states[t];
-      if (!val[t].get<bool>()) {
-        if (std::isnan(filler) && pos[t].is_object())
-          filler = loose_number(pos[t].value("x", json()));
-        continue;
-      }
-      if (!pos[t].is_object() || !vel[t].is_object())
-        throw DataError(file, where("position")(), "expected a point");
-      const double x = number_at(pos[t].value("x", json()), file, where("position"));
-      const double y = number_at(pos[t].value("y", json()), file, where("position"));
-      if (x == -10000.0 && y == -10000.0) {  // filler at a step marked valid: not a real state
-        ++repaired;
-        continue;
-      }
-      s.x = x - origin.x;
-      s.y = y - origin.y;
-      s.vx = number_at(vel[t].value("x", json()), file, where("velocity"));
-      s.vy = number_at(vel[t].value("y", json()), file, where("velocity"));
-      s.heading = geometry::wrap_angle(number_at(hed[t], file, where("heading")) * heading_scale);
-      s.length = length;
-      s.width = width;
-      s.height = height;
-      s.valid = true;
-    }
-    if (repaired > 0) {
-      report.skip(
-          file, sc.id,
-          fmt::format("objects[{}]: {} steps marked valid hold the filler value; marked invalid", i,
-                      repaired));
-    }
+    scenario::Track tr = read_object(o, i, frame, sc.id, report, filler);
     if (i == ego_index) {
       ego_track = tr.states;
       sc.ego.source_id = tr.source_id;
-      sc.ego.vehicle = vehicle_from_box(length, width, height);
-      if (cat != AgentCategory::kVehicle) {
-        sc.notes.push_back("ego: the ego object is a " + type + ", not a vehicle");
+      sc.ego.vehicle = vehicle_from_box(o["length"].number(), o["width"].number(),
+                                        o.has("height") ? o["height"].number() : 0.0);
+      if (tr.category != AgentCategory::kVehicle) {
+        sc.notes.push_back("ego: the ego object is a " + o["type"].string() + ", not a vehicle");
       }
       continue;
     }
     sc.tracks.push_back(std::move(tr));
   }
   if (!std::isnan(filler)) sc.notes.push_back(fmt::format("invalid-step filler value: {}", filler));
+  return ego_track;
+}
 
-  // ---- time base and ego ----
-  std::vector<double> times(steps);
-  sc.timestamps_us.resize(steps);
-  for (std::size_t t = 0; t < steps; ++t) {
-    times[t] = static_cast<double>(t) * kDt;
-    sc.timestamps_us[t] = static_cast<std::int64_t>(t) * 100000;
-  }
-  sc.ego.states = ego_states_from_track(ego_track, sc.ego.vehicle, times);
-
-  // ---- map ----
-  RawMap raw;
+// Every road into `raw`; unknown types throw, unusable ones are skipped. Returns the number of
+// speed bumps (no such map layer).
+std::size_t read_roads(RawMap& raw, const JsonRef& roads, const Vec2& origin,
+                       const std::string& scenario_id, ImportReport& report) {
+  const std::string& file = roads.file();
   std::size_t speed_bumps = 0;
   for (std::size_t j = 0; j < roads.size(); ++j) {
     const JsonRef r = roads[j];
@@ -352,14 +337,14 @@ std::vector<Scenario> WomdImporter::import_file_impl(const std::filesystem::path
       raw.lanes.push_back(std::move(l));
     } else if (type == "road_line" || type == "road_edge") {
       if (pts.size() < 2) {
-        report.skip(file, sc.id,
+        report.skip(file, scenario_id,
                     fmt::format("roads[{}] ({} {}): a single point, not a line", j, type, rid));
         continue;
       }
       raw.road_lines.push_back({rid, road_line_type(element, type), std::move(pts)});
     } else if (type == "crosswalk" || type == "driveway") {
       if (pts.size() < 3) {
-        report.skip(file, sc.id,
+        report.skip(file, scenario_id,
                     fmt::format("roads[{}] ({} {}): fewer than 3 points", j, type, rid));
         continue;
       }
@@ -373,31 +358,92 @@ std::vector<Scenario> WomdImporter::import_file_impl(const std::filesystem::path
       r["type"].fail("unknown road type '" + type + "'");
     }
   }
+  return speed_bumps;
+}
 
-  // ---- traffic lights (lane id -> states) ----
+// tl_states (lane id -> states at the listed steps); their lanes are marked signalised in `raw`.
+std::vector<RawSignal> read_signals(const JsonRef& root, std::size_t steps, RawMap& raw) {
   std::vector<RawSignal> signals;
-  if (auto tl = root.find("tl_states")) {
-    if (!tl->is_object()) tl->fail("expected an object keyed by lane id");
-    tl->for_each_member([&](const std::string& lane, const JsonRef& v) {
-      const JsonRef state = v["state"];
-      const JsonRef time_index = v["time_index"];
-      if (state.size() != time_index.size()) {
-        state.fail(
-            fmt::format("has {} entries but time_index has {}", state.size(), time_index.size()));
+  auto tl = root.find("tl_states");
+  if (!tl) return signals;
+  if (!tl->is_object()) tl->fail("expected an object keyed by lane id");
+  tl->for_each_member([&](const std::string& lane, const JsonRef& v) {
+    const JsonRef state = v["state"];
+    const JsonRef time_index = v["time_index"];
+    if (state.size() != time_index.size()) {
+      state.fail(
+          fmt::format("has {} entries but time_index has {}", state.size(), time_index.size()));
+    }
+    RawSignal s{lane, std::vector<scenario::TrafficLightState>(
+                          steps, scenario::TrafficLightState::kUnknown)};
+    for (std::size_t k = 0; k < state.size(); ++k) {
+      const std::int64_t t = time_index[k].integer();
+      if (t < 0 || static_cast<std::size_t>(t) >= steps) {
+        time_index[k].fail(fmt::format("step {} outside [0, {})", t, steps));
       }
-      RawSignal s{lane, std::vector<scenario::TrafficLightState>(
-                            steps, scenario::TrafficLightState::kUnknown)};
-      for (std::size_t k = 0; k < state.size(); ++k) {
-        const std::int64_t t = time_index[k].integer();
-        if (t < 0 || static_cast<std::size_t>(t) >= steps) {
-          time_index[k].fail(fmt::format("step {} outside [0, {})", t, steps));
-        }
-        s.states[static_cast<std::size_t>(t)] = signal_state(state[k].string(), state[k]);
-      }
-      raw.signalised_lanes.push_back(lane);
-      signals.push_back(std::move(s));
-    });
+      s.states[static_cast<std::size_t>(t)] = signal_state(state[k].string(), state[k]);
+    }
+    raw.signalised_lanes.push_back(lane);
+    signals.push_back(std::move(s));
+  });
+  return signals;
+}
+
+}  // namespace
+
+std::vector<Scenario> WomdImporter::import_file_impl(const std::filesystem::path& path,
+                                                     ImportReport& report) {
+  const JsonDoc doc = JsonDoc::parse_file(path);
+  const std::string& file = doc.file();
+  const JsonRef root = doc.root();
+  if (!root.is_object()) root.fail("expected a JSON object (a WOMD scene)");
+  const JsonRef objects = root["objects"];
+  const JsonRef roads = root["roads"];
+  if (!objects.is_array()) objects.fail("expected an array");
+  if (!roads.is_array()) roads.fail("expected an array");
+  if (objects.size() == 0) objects.fail("scene has no objects (the ego is one of them)");
+
+  Scenario sc;
+  sc.source = "womd";
+  sc.dataset = "waymo";
+  sc.split = options_.split;
+  sc.tags = options_.tags;
+  sc.dt_s = kDt;
+
+  const Variant variant = root.has("metadata")      ? Variant::kGpudriveV2
+                          : root.has("scenario_id") ? Variant::kGpudriveV1
+                                                    : Variant::kNocturne;
+  if (auto sid = root.find("scenario_id")) {
+    sc.id = sid->id_string();
+    if (sc.id.empty()) sid->fail("empty scenario id");
+  } else {
+    sc.id = scenario::sha256_hex(doc.bytes()).substr(0, 16);
+    sc.notes.emplace_back(
+        "id: the file has no scenario_id; id = first 16 hex digits of its SHA-256");
   }
+  sc.notes.push_back(std::string("format: ") + to_string(variant));
+
+  ObjectFrame frame;
+  frame.steps = scene_steps(objects);
+  const std::size_t ego_index = ego_object_index(root, objects, sc, report);
+  frame.heading_scale = heading_scale(objects, frame.steps, variant, sc, report);
+  // The local frame: the ego's position at the WOMD "current" step.
+  sc.current_step = static_cast<int>(std::min<std::size_t>(kWomdCurrentStep, frame.steps - 1));
+  frame.origin = local_origin(objects[ego_index], frame.steps, sc.current_step);
+  sc.frame = {"womd-global", frame.origin.x, frame.origin.y};
+  const std::vector<AgentState> ego_track = add_objects(sc, objects, ego_index, frame, report);
+
+  std::vector<double> times(frame.steps);
+  sc.timestamps_us.resize(frame.steps);
+  for (std::size_t t = 0; t < frame.steps; ++t) {
+    times[t] = static_cast<double>(t) * kDt;
+    sc.timestamps_us[t] = static_cast<std::int64_t>(t) * 100000;
+  }
+  sc.ego.states = ego_states_from_track(ego_track, sc.ego.vehicle, times);
+
+  RawMap raw;
+  const std::size_t speed_bumps = read_roads(raw, roads, frame.origin, sc.id, report);
+  std::vector<RawSignal> signals = read_signals(root, frame.steps, raw);
 
   LaneInferenceOptions lopt;
   lopt.default_lane_width_m = options_.default_lane_width_m;
