@@ -140,18 +140,12 @@ std::string resolve_sumo_home(const std::string& configured) {
   return configured.empty() ? std::string("/usr/share/sumo") : configured;
 }
 
-BuildReport build_world(const WorldPreset& preset, const BuildOptions& options,
-                        scenario::ScenarioStore& store) {
-  preset.validate();
-  options.validate();
-  const auto t0 = std::chrono::steady_clock::now();
-  BuildReport report;
-  report.preset = preset.name;
-  report.seed = options.seed;
-  report.jobs = options.jobs;
-  const std::string sumo_home = resolve_sumo_home(options.sumo_home);
+namespace {
 
-  // ---- tasks ----
+// One task per (network, run) of the wanted splits; networks whose files are missing are skipped
+// (and reported).
+std::vector<detail::TaskSpec> plan_tasks(const WorldPreset& preset, const BuildOptions& options,
+                                         const std::string& sumo_home, BuildReport& report) {
   const bool want_test = wants(options.splits, "test") || wants(options.splits, "bench14");
   std::vector<detail::TaskSpec> tasks;
   for (std::size_t i = 0; i < preset.networks.size(); ++i) {
@@ -183,31 +177,88 @@ BuildReport build_world(const WorldPreset& preset, const BuildOptions& options,
       tasks.push_back(std::move(t));
     }
   }
+  return tasks;
+}
 
-  TempDir temp;
-  temp.keep = options.keep_temp;
-  {
-    const fs::path base = options.temp_dir.empty() ? fs::temp_directory_path() : options.temp_dir;
-    std::string pattern = (base / "dplan-world-XXXXXX").string();
-    std::vector<char> buf(pattern.begin(), pattern.end());
-    buf.push_back('\0');
-    if (::mkdtemp(buf.data()) == nullptr)
-      throw DataError(base.string(), "",
-                      std::string("cannot create a work directory: ") + std::strerror(errno));
-    temp.path = buf.data();
-    std::ofstream(temp.path / "owner.pid") << ::getpid() << '\n';
-    remove_orphaned_work_dirs(base, temp.path);
-  }
+// The build's work directory (with the owner's pid, so a later build can tell it orphaned), and
+// every task's directory and store in it.
+void create_work_dir(TempDir& temp, const BuildOptions& options,
+                     std::vector<detail::TaskSpec>& tasks) {
+  const fs::path base = options.temp_dir.empty() ? fs::temp_directory_path() : options.temp_dir;
+  std::string pattern = (base / "dplan-world-XXXXXX").string();
+  std::vector<char> buf(pattern.begin(), pattern.end());
+  buf.push_back('\0');
+  if (::mkdtemp(buf.data()) == nullptr)
+    throw DataError(base.string(), "",
+                    std::string("cannot create a work directory: ") + std::strerror(errno));
+  temp.path = buf.data();
+  std::ofstream(temp.path / "owner.pid") << ::getpid() << '\n';
+  remove_orphaned_work_dirs(base, temp.path);
   for (auto& t : tasks) {
     const fs::path dir =
         temp.path / fmt::format("task{:03d}-{}-r{}", t.index, t.network.name, t.run);
     t.dir = dir;
     t.store = dir / "scenarios.db";
   }
-  report.tasks.resize(tasks.size());
+}
 
-  // ---- workers: one process per task (libsumo runs one simulation per process) ----
-  ProgressLine progress("world " + preset.name, tasks.size());
+// Forks the worker process of one task (libsumo runs one simulation per process); it writes its
+// summary or its error into the task directory. Returns the child's pid.
+pid_t fork_worker(const detail::TaskSpec& t) {
+  fs::create_directories(t.dir);
+  const pid_t parent = ::getpid();
+  const pid_t pid = ::fork();
+  if (pid < 0) throw Error(std::string("world: fork failed: ") + std::strerror(errno));
+  if (pid != 0) return pid;
+  // A build killed with SIGKILL cannot stop its workers: they die with it instead of
+  // simulating on into a temporary directory nobody reads (getppid: it may already be gone).
+  ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+  if (::getppid() != parent) ::_exit(4);
+  // The worker: SUMO's chatter goes to its log; the result or the error to files.
+  const int fd = ::open((t.dir / "worker.log").c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  if (fd >= 0) {
+    ::dup2(fd, 1);
+    ::dup2(fd, 2);
+    ::close(fd);
+  }
+  int code = 0;
+  try {
+    const TaskSummary s = detail::run_task(t);
+    write_summary(t.dir / "summary.txt", s);
+  } catch (const std::exception& e) {
+    std::ofstream(t.dir / "error.txt") << e.what();
+    code = 3;
+  } catch (...) {
+    std::ofstream(t.dir / "error.txt") << "unknown error";
+    code = 3;
+  }
+  std::fflush(nullptr);
+  ::_exit(code);
+}
+
+// Why a worker failed: its error.txt, else how it ended and the tail of its log.
+std::string worker_failure(const detail::TaskSpec& t, int status) {
+  std::string why;
+  if (std::ifstream in(t.dir / "error.txt"); in) {
+    std::ostringstream s;
+    s << in.rdbuf();
+    why = s.str();
+  }
+  if (why.empty()) {
+    why = WIFSIGNALED(status) ? fmt::format("the worker was killed by signal {} ({})",
+                                            WTERMSIG(status), strsignal(WTERMSIG(status)))
+                              : fmt::format("the worker exited with code {}", WEXITSTATUS(status));
+    const std::string tail = detail::tail_of(t.dir / "worker.log");
+    if (!tail.empty()) why += ":\n" + tail;
+  }
+  return why;
+}
+
+// Runs every task in up to options.jobs worker processes; the first failure stops the build.
+void run_workers(const std::vector<detail::TaskSpec>& tasks, const BuildOptions& options,
+                 const std::string& preset_name, BuildReport& report) {
+  report.tasks.resize(tasks.size());
+  ProgressLine progress("world " + preset_name, tasks.size());
   progress.set_quiet(options.quiet);
   std::vector<Worker> running;
   WorkerGuard guard{&running};
@@ -217,38 +268,7 @@ BuildReport build_world(const WorldPreset& preset, const BuildOptions& options,
   std::fflush(nullptr);
   while (next < tasks.size() || !running.empty()) {
     while (next < tasks.size() && static_cast<int>(running.size()) < options.jobs) {
-      const detail::TaskSpec& t = tasks[next];
-      fs::create_directories(t.dir);
-      const pid_t parent = ::getpid();
-      const pid_t pid = ::fork();
-      if (pid < 0) throw Error(std::string("world: fork failed: ") + std::strerror(errno));
-      if (pid == 0) {
-        // A build killed with SIGKILL cannot stop its workers: they die with it instead of
-        // simulating on into a temporary directory nobody reads (getppid: it may already be gone).
-        ::prctl(PR_SET_PDEATHSIG, SIGKILL);
-        if (::getppid() != parent) ::_exit(4);
-        // The worker: SUMO's chatter goes to its log; the result or the error to files.
-        const int fd = ::open((t.dir / "worker.log").c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-        if (fd >= 0) {
-          ::dup2(fd, 1);
-          ::dup2(fd, 2);
-          ::close(fd);
-        }
-        int code = 0;
-        try {
-          const TaskSummary s = detail::run_task(t);
-          write_summary(t.dir / "summary.txt", s);
-        } catch (const std::exception& e) {
-          std::ofstream(t.dir / "error.txt") << e.what();
-          code = 3;
-        } catch (...) {
-          std::ofstream(t.dir / "error.txt") << "unknown error";
-          code = 3;
-        }
-        std::fflush(nullptr);
-        ::_exit(code);
-      }
-      running.push_back({pid, next});
+      running.push_back({fork_worker(tasks[next]), next});
       ++next;
     }
     int status = 0;
@@ -265,20 +285,7 @@ BuildReport build_world(const WorldPreset& preset, const BuildOptions& options,
     running.erase(it);
     const detail::TaskSpec& t = tasks[ti];
     if (!(WIFEXITED(status) && WEXITSTATUS(status) == 0)) {
-      std::string why;
-      if (std::ifstream in(t.dir / "error.txt"); in) {
-        std::ostringstream s;
-        s << in.rdbuf();
-        why = s.str();
-      }
-      if (why.empty()) {
-        why = WIFSIGNALED(status)
-                  ? fmt::format("the worker was killed by signal {} ({})", WTERMSIG(status),
-                                strsignal(WTERMSIG(status)))
-                  : fmt::format("the worker exited with code {}", WEXITSTATUS(status));
-        const std::string tail = detail::tail_of(t.dir / "worker.log");
-        if (!tail.empty()) why += ":\n" + tail;
-      }
+      const std::string why = worker_failure(t, status);
       progress.finish();
       throw DataError(t.network.name, "",
                       fmt::format("world task {} (run {}) failed: {}", t.index, t.run, why));
@@ -295,15 +302,24 @@ BuildReport build_world(const WorldPreset& preset, const BuildOptions& options,
     progress.advance(1, fmt::format("{} r{}", t.network.name, t.run));
   }
   progress.finish();
+}
 
-  // ---- merge, in task order, in one transaction ----
-  const auto m0 = std::chrono::steady_clock::now();
-  auto tx = store.begin();
-  struct TestEntry {
-    std::size_t task;
-    std::string id;
-    std::vector<std::string> tags;
-  };
+std::size_t simulation_samples(const scenario::Scenario& sc) {
+  return sc.last_simulation_step() - static_cast<std::size_t>(sc.current_step) + 1;
+}
+
+// A test scenario, a candidate for bench14.
+struct TestEntry {
+  std::size_t task;
+  std::string id;
+  std::vector<std::string> tags;
+};
+
+// Every task's scenarios of the wanted splits into `tx`, in task order and by id within a task;
+// returns the test scenarios (bench14's candidates).
+std::vector<TestEntry> merge_tasks(const std::vector<detail::TaskSpec>& tasks,
+                                   const BuildOptions& options,
+                                   scenario::ScenarioStore::Transaction& tx, BuildReport& report) {
   std::vector<TestEntry> test_entries;
   for (std::size_t i = 0; i < tasks.size(); ++i) {
     const auto& t = tasks[i];
@@ -316,8 +332,6 @@ BuildReport build_world(const WorldPreset& preset, const BuildOptions& options,
     const std::string& split = t.network.split;
     for (const auto& e : entries) {
       const scenario::Scenario sc = src.load(e.id);
-      const std::size_t samples =
-          sc.last_simulation_step() - static_cast<std::size_t>(sc.current_step) + 1;
       if (split == "test") {
         test_entries.push_back({i, e.id, e.tags});
         for (const auto& tag : e.tags) report.test_by_type[tag] += 1;
@@ -325,52 +339,84 @@ BuildReport build_world(const WorldPreset& preset, const BuildOptions& options,
       if (!wants(options.splits, split)) continue;
       tx.put(sc, options.replace);
       report.scenarios_by_split[split] += 1;
-      report.training_samples_by_split[split] += samples;
+      report.training_samples_by_split[split] += simulation_samples(sc);
     }
   }
+  return test_entries;
+}
+
+// The balanced benchmark: per type, equi-sample (nuPlan's num_scenarios_per_type without
+// shuffling) over the test scenarios sorted by id; each copy carries that one type.
+void add_bench14(std::vector<TestEntry> test_entries, const std::vector<detail::TaskSpec>& tasks,
+                 int per_type, bool replace, scenario::ScenarioStore::Transaction& tx,
+                 BuildReport& report) {
+  std::sort(test_entries.begin(), test_entries.end(),
+            [](const TestEntry& a, const TestEntry& b) { return a.id < b.id; });
+  std::map<std::size_t, std::vector<std::pair<std::string, std::string>>>
+      by_task;  // task -> (id, type)
+  for (const char* type : kScenarioTypes) {
+    std::vector<const TestEntry*> list;
+    for (const auto& e : test_entries) {
+      if (std::find(e.tags.begin(), e.tags.end(), type) != e.tags.end()) list.push_back(&e);
+    }
+    std::vector<const TestEntry*> pick = list;
+    if (static_cast<int>(list.size()) > per_type) {
+      pick.clear();
+      const std::size_t step = list.size() / static_cast<std::size_t>(per_type);
+      for (std::size_t k = 0; k < list.size() && static_cast<int>(pick.size()) < per_type;
+           k += step)
+        pick.push_back(list[k]);
+    }
+    for (const auto* e : pick) by_task[e->task].push_back({e->id, type});
+    if (!pick.empty()) report.bench_by_type[type] = pick.size();
+  }
+  std::vector<std::pair<std::string, scenario::Scenario>> bench;
+  for (const auto& [task, items] : by_task) {
+    const auto src =
+        scenario::ScenarioStore::open(tasks[task].store, scenario::ScenarioStore::Mode::kReadOnly);
+    for (const auto& [id, type] : items) {
+      scenario::Scenario sc = src.load(id);
+      sc.id = fmt::format("{}-{}", id, type);
+      sc.split = "bench14";
+      sc.tags = {type};
+      bench.emplace_back(sc.id, std::move(sc));
+    }
+  }
+  std::sort(bench.begin(), bench.end(),
+            [](const auto& a, const auto& b) { return a.first < b.first; });
+  for (const auto& [id, sc] : bench) {
+    tx.put(sc, replace);
+    report.scenarios_by_split["bench14"] += 1;
+    report.training_samples_by_split["bench14"] += simulation_samples(sc);
+  }
+}
+
+}  // namespace
+
+BuildReport build_world(const WorldPreset& preset, const BuildOptions& options,
+                        scenario::ScenarioStore& store) {
+  preset.validate();
+  options.validate();
+  const auto t0 = std::chrono::steady_clock::now();
+  BuildReport report;
+  report.preset = preset.name;
+  report.seed = options.seed;
+  report.jobs = options.jobs;
+  const std::string sumo_home = resolve_sumo_home(options.sumo_home);
+
+  std::vector<detail::TaskSpec> tasks = plan_tasks(preset, options, sumo_home, report);
+  TempDir temp;
+  temp.keep = options.keep_temp;
+  create_work_dir(temp, options, tasks);
+  run_workers(tasks, options, preset.name, report);
+
+  // Merge, in task order, in one transaction.
+  const auto m0 = std::chrono::steady_clock::now();
+  auto tx = store.begin();
+  std::vector<TestEntry> test_entries = merge_tasks(tasks, options, tx, report);
   if (wants(options.splits, "bench14")) {
-    // Balanced benchmark: per type, equi-sample (nuPlan's num_scenarios_per_type without
-    // shuffling) over the test scenarios sorted by id; each copy carries that one type.
-    std::sort(test_entries.begin(), test_entries.end(),
-              [](const TestEntry& a, const TestEntry& b) { return a.id < b.id; });
-    std::map<std::size_t, std::vector<std::pair<std::string, std::string>>>
-        by_task;  // task -> (id, type)
-    for (const char* type : kScenarioTypes) {
-      std::vector<const TestEntry*> list;
-      for (const auto& e : test_entries) {
-        if (std::find(e.tags.begin(), e.tags.end(), type) != e.tags.end()) list.push_back(&e);
-      }
-      const int cap = preset.cut.bench_per_type;
-      std::vector<const TestEntry*> pick = list;
-      if (static_cast<int>(list.size()) > cap) {
-        pick.clear();
-        const std::size_t step = list.size() / static_cast<std::size_t>(cap);
-        for (std::size_t k = 0; k < list.size() && static_cast<int>(pick.size()) < cap; k += step)
-          pick.push_back(list[k]);
-      }
-      for (const auto* e : pick) by_task[e->task].push_back({e->id, type});
-      if (!pick.empty()) report.bench_by_type[type] = pick.size();
-    }
-    std::vector<std::pair<std::string, scenario::Scenario>> bench;
-    for (const auto& [task, items] : by_task) {
-      const auto src = scenario::ScenarioStore::open(tasks[task].store,
-                                                     scenario::ScenarioStore::Mode::kReadOnly);
-      for (const auto& [id, type] : items) {
-        scenario::Scenario sc = src.load(id);
-        sc.id = fmt::format("{}-{}", id, type);
-        sc.split = "bench14";
-        sc.tags = {type};
-        bench.emplace_back(sc.id, std::move(sc));
-      }
-    }
-    std::sort(bench.begin(), bench.end(),
-              [](const auto& a, const auto& b) { return a.first < b.first; });
-    for (const auto& [id, sc] : bench) {
-      tx.put(sc, options.replace);
-      report.scenarios_by_split["bench14"] += 1;
-      report.training_samples_by_split["bench14"] +=
-          sc.last_simulation_step() - static_cast<std::size_t>(sc.current_step) + 1;
-    }
+    add_bench14(std::move(test_entries), tasks, preset.cut.bench_per_type, options.replace, tx,
+                report);
   }
   std::string splits;
   for (const auto& s : options.splits) splits += (splits.empty() ? "" : ",") + s;
