@@ -45,6 +45,7 @@ class WorldMap {
 
  private:
   struct Index;
+  struct Build;
   scenario::MapData data_;
   std::vector<ElementId> lane_element_;
   std::vector<ElementId> connection_element_;
