@@ -272,22 +272,20 @@ std::string Cutter::scenario_id(const Window& w) const {
                      w.first);
 }
 
-bool Cutter::build(const Window& w, const std::string& split, scenario::Scenario& sc) const {
+bool Cutter::drivable_window(const Window& w) const {
   const ObjectTrack& ego = rec_.objects[w.ego];
-  if (w.first < ego.first || w.last > ego.last() ||
-      !(w.first <= w.current && w.current <= w.end && w.end <= w.last))
-    throw Error("world: window outside the ego's recording");
-  const int n = w.last - w.first + 1;
   const int k0 = w.first - ego.first;
-  // No U-turns for the ego: SUMO's turnarounds (left in the real networks) are tighter than a
-  // car can turn; and no sideways slides (a lane change at a crawl): neither is drivable.
-  for (int k = 0; k < n; ++k) {
+  for (int k = 0; k < w.last - w.first + 1; ++k) {
     if (ego.flags[k0 + k] & kFlagSlide) return false;
     const int lane = ego.lane[k0 + k];
     if (lane < 0 || net_.lanes[lane].connection < 0) continue;
     if (net_.connections[net_.lanes[lane].connection].direction == 't') return false;
   }
-  const VehicleTypeInfo& type = types_[ego.type];
+  return true;
+}
+
+void Cutter::set_header(const Window& w, const std::string& split, scenario::Scenario& sc) const {
+  const int n = w.last - w.first + 1;
   sc = scenario::Scenario{};
   sc.id = scenario_id(w);
   sc.source = "sumo";
@@ -303,9 +301,13 @@ bool Cutter::build(const Window& w, const std::string& split, scenario::Scenario
   for (int k = 0; k < n; ++k) {
     sc.timestamps_us[k] = std::llround((rec_.start_time_s + (w.first + k) * rec_.dt_s) * 1e6);
   }
+}
 
-  // ---- ego: rear axle, body-frame velocity and acceleration ----
-  sc.ego.vehicle = vehicle_of(type);
+bool Cutter::set_ego(const Window& w, scenario::Scenario& sc) const {
+  const ObjectTrack& ego = rec_.objects[w.ego];
+  const int n = w.last - w.first + 1;
+  const int k0 = w.first - ego.first;
+  sc.ego.vehicle = vehicle_of(types_[ego.type]);
   sc.ego.source_id = ego.sumo_id;
   sc.ego.states.resize(static_cast<std::size_t>(n));
   const double to_axle = sc.ego.vehicle.rear_axle_to_center_m();
@@ -340,8 +342,14 @@ bool Cutter::build(const Window& w, const std::string& split, scenario::Scenario
     // can (rear-axle radii near 3 m), which no expert can have driven.
     if (e.v_lon > 1.0 && std::abs(e.steering_angle) > cut_.max_steering_rad) return false;
   }
+  return true;
+}
 
-  // ---- objects within range of the ego ----
+void Cutter::add_objects(const Window& w, const geometry::Vec2& origin,
+                         scenario::Scenario& sc) const {
+  const ObjectTrack& ego = rec_.objects[w.ego];
+  const int n = w.last - w.first + 1;
+  const int k0 = w.first - ego.first;
   std::map<int, scenario::Track> tracks;
   const double r2 = cut_.object_radius_m * cut_.object_radius_m;
   for (int k = 0; k < n; ++k) {
@@ -375,47 +383,61 @@ bool Cutter::build(const Window& w, const std::string& split, scenario::Scenario
   }
   sc.tracks.reserve(tracks.size());
   for (auto& [i, t] : tracks) sc.tracks.push_back(std::move(t));
+}
 
-  // Nothing may overlap at the planning start.
-  {
-    std::vector<geometry::OrientedBox> boxes{sc.ego.box(static_cast<std::size_t>(sc.current_step))};
-    for (const auto& t : sc.tracks) {
-      if (const auto* s = t.at(static_cast<std::size_t>(sc.current_step)))
-        boxes.push_back(s->box());
-    }
-    for (std::size_t a = 0; a < boxes.size(); ++a) {
-      for (std::size_t b = a + 1; b < boxes.size(); ++b) {
-        const double d = geometry::distance(boxes[a].center.position(), boxes[b].center.position());
-        if (d > boxes[a].circumradius() + boxes[b].circumradius()) continue;
-        if (boxes[a].intersects(boxes[b])) return false;
-      }
+namespace {
+
+// Whether any two boxes (the ego's included) overlap at the planning start.
+bool overlap_at_start(const scenario::Scenario& sc) {
+  const auto step = static_cast<std::size_t>(sc.current_step);
+  std::vector<geometry::OrientedBox> boxes{sc.ego.box(step)};
+  for (const auto& t : sc.tracks) {
+    if (const auto* s = t.at(step)) boxes.push_back(s->box());
+  }
+  for (std::size_t a = 0; a < boxes.size(); ++a) {
+    for (std::size_t b = a + 1; b < boxes.size(); ++b) {
+      const double d = geometry::distance(boxes[a].center.position(), boxes[b].center.position());
+      if (d > boxes[a].circumradius() + boxes[b].circumradius()) continue;
+      if (boxes[a].intersects(boxes[b])) return true;
     }
   }
+  return false;
+}
 
-  // ---- route: the ego's SUMO route from its edge at step 0, beyond the window ----
+}  // namespace
+
+std::vector<ElementId> Cutter::route_roadblocks(const Window& w) const {
+  const ObjectTrack& ego = rec_.objects[w.ego];
+  const int k0 = w.first - ego.first;
+  const int n = w.last - w.first + 1;
   std::vector<ElementId> route;
-  {
-    const int ri0 = ego.route_index[k0];
-    const int ri_last = ego.route_index[k0 + n - 1];
-    double beyond = 0.0;
-    int prev = -1;
-    for (int ri = std::max(0, ri0); ri < static_cast<int>(ego.route.size()); ++ri) {
-      const int e = ego.route[ri];
-      if (e < 0) break;
-      if (prev >= 0) {
-        const ElementId c = map_.roadblock_connector(prev, e);
-        if (c != kNoId) route.push_back(c);
-      }
-      route.push_back(map_.edge_roadblock(e));
-      prev = e;
-      if (ri > ri_last) {
-        beyond += net_.edges[e].length_m;
-        if (beyond >= cut_.route_beyond_m) break;
-      }
+  const int ri0 = ego.route_index[k0];
+  const int ri_last = ego.route_index[k0 + n - 1];
+  double beyond = 0.0;
+  int prev = -1;
+  for (int ri = std::max(0, ri0); ri < static_cast<int>(ego.route.size()); ++ri) {
+    const int e = ego.route[ri];
+    if (e < 0) break;
+    if (prev >= 0) {
+      const ElementId c = map_.roadblock_connector(prev, e);
+      if (c != kNoId) route.push_back(c);
+    }
+    route.push_back(map_.edge_roadblock(e));
+    prev = e;
+    if (ri > ri_last) {
+      beyond += net_.edges[e].length_m;
+      if (beyond >= cut_.route_beyond_m) break;
     }
   }
+  return route;
+}
 
-  // ---- map around the ego path ----
+bool Cutter::add_map_and_route(const Window& w, const geometry::Vec2& origin,
+                               scenario::Scenario& sc) const {
+  const ObjectTrack& ego = rec_.objects[w.ego];
+  const int k0 = w.first - ego.first;
+  const int n = w.last - w.first + 1;
+  const std::vector<ElementId> route = route_roadblocks(w);
   std::vector<geometry::Vec2> path;
   for (int k = 0; k < n; ++k) {
     const geometry::Vec2 p{ego.x[k0 + k], ego.y[k0 + k]};
@@ -436,8 +458,7 @@ bool Cutter::build(const Window& w, const std::string& split, scenario::Scenario
   for (ElementId id : route) {
     if (sc.map.roadblock(id) != nullptr) sc.route.roadblock_ids.push_back(id);
   }
-
-  // ---- lanes the expert drove ----
+  // The lanes the expert drove.
   for (int k = 0; k < n; ++k) {
     const int lane = ego.lane[k0 + k];
     if (lane < 0) continue;
@@ -448,8 +469,11 @@ bool Cutter::build(const Window& w, const std::string& split, scenario::Scenario
   }
   const scenario::EgoState& goal = sc.ego.states.back();
   sc.mission_goal = goal.rear_axle();
+  return true;
+}
 
-  // ---- signals of the connectors in the crop ----
+void Cutter::add_signals(const Window& w, scenario::Scenario& sc) const {
+  const int n = w.last - w.first + 1;
   for (const auto& c : sc.map.data().lane_connectors) {
     if (c.traffic_light_link.empty()) continue;
     const int ci = map_.connection_of(c.id);
@@ -461,7 +485,11 @@ bool Cutter::build(const Window& w, const std::string& split, scenario::Scenario
       tl.states[k] = light_of(rec_.link_state(net_.connections[ci], w.first + k));
     sc.traffic_lights.push_back(std::move(tl));
   }
+}
 
+void Cutter::add_notes(const Window& w, scenario::Scenario& sc) const {
+  const ObjectTrack& ego = rec_.objects[w.ego];
+  const VehicleTypeInfo& type = types_[ego.type];
   sc.notes.push_back(fmt::format(
       "sumo: network {} ({}), run {}, ego {} ({}, {:.2f} x {:.2f} m), recording steps {}..{}",
       network_.name, network_.generated() ? "generated" : network_.example_path, run_, ego.sumo_id,
@@ -484,6 +512,24 @@ bool Cutter::build(const Window& w, const std::string& split, scenario::Scenario
       "route: the ego's SUMO route, from its edge at step 0 to " +
       fmt::format("{:.0f} m past its last position (or the trip's end)", cut_.route_beyond_m));
   sc.notes.emplace_back("mission goal: the ego's last rear-axle pose");
+}
+
+bool Cutter::build(const Window& w, const std::string& split, scenario::Scenario& sc) const {
+  const ObjectTrack& ego = rec_.objects[w.ego];
+  if (w.first < ego.first || w.last > ego.last() ||
+      !(w.first <= w.current && w.current <= w.end && w.end <= w.last))
+    throw Error("world: window outside the ego's recording");
+  // No U-turns for the ego: SUMO's turnarounds (left in the real networks) are tighter than a
+  // car can turn; and no sideways slides (a lane change at a crawl): neither is drivable.
+  if (!drivable_window(w)) return false;
+  set_header(w, split, sc);
+  if (!set_ego(w, sc)) return false;
+  const geometry::Vec2 origin{sc.frame.origin_x, sc.frame.origin_y};
+  add_objects(w, origin, sc);
+  if (overlap_at_start(sc)) return false;  // nothing may overlap at the planning start
+  if (!add_map_and_route(w, origin, sc)) return false;
+  add_signals(w, sc);
+  add_notes(w, sc);
   sc.validate();
   return true;
 }

@@ -60,6 +60,17 @@ class Cutter {
  private:
   std::vector<int> vehicles_near(int object, int step, double radius) const;
 
+  // build()'s steps; those returning bool refuse the window with false.
+  bool drivable_window(const Window& w) const;  // no U-turn, no sideways slide
+  void set_header(const Window& w, const std::string& split, scenario::Scenario& sc) const;
+  bool set_ego(const Window& w, scenario::Scenario& sc) const;  // also sets sc.frame
+  void add_objects(const Window& w, const geometry::Vec2& origin, scenario::Scenario& sc) const;
+  std::vector<ElementId> route_roadblocks(const Window& w) const;
+  bool add_map_and_route(const Window& w, const geometry::Vec2& origin,
+                         scenario::Scenario& sc) const;
+  void add_signals(const Window& w, scenario::Scenario& sc) const;
+  void add_notes(const Window& w, scenario::Scenario& sc) const;
+
   const NetworkSpec& network_;
   int run_;
   const RoadNetwork& net_;
