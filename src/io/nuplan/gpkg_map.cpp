@@ -254,11 +254,185 @@ Polygon GpkgReader::largest(const std::vector<Polygon>& parts) const {
                            [](const Polygon& a, const Polygon& b) { return a.area() < b.area(); });
 }
 
+void GpkgReader::read_all_fids(const Layers& layers, RawMap& m) {
+  QuietGdal quiet;
+  for (std::size_t l = 0; l < kNumMapLayers; ++l) {
+    OGRLayer* lyr = layers[l];
+    if (lyr == nullptr) continue;
+    CPLStringList ignored;
+    ignored.AddString("OGR_GEOMETRY");
+    ignored.AddString("OGR_STYLE");
+    OGRFeatureDefn* defn = lyr->GetLayerDefn();
+    for (int i = 0; i < defn->GetFieldCount(); ++i)
+      ignored.AddString(defn->GetFieldDefn(i)->GetNameRef());
+    lyr->SetIgnoredFields(const_cast<const char**>(ignored.List()));
+    lyr->SetSpatialFilter(nullptr);
+    lyr->ResetReading();
+    for (OGRFeatureUniquePtr f(lyr->GetNextFeature()); f; f.reset(lyr->GetNextFeature())) {
+      m.ids.fids[l].insert(f->GetFID());
+    }
+    lyr->SetIgnoredFields(nullptr);
+  }
+  m.ids.build();
+}
+
+void GpkgReader::read_lanes(OGRLayer* l, const geometry::Aabb& region, RawMap& m) {
+  const char* n = kLayerNames[kLanes];
+  const int group = field(l, "lane_group_fid", true);
+  const int index = field(l, "lane_index", false);
+  const int speed = field(l, "speed_limit_mps", false);
+  const int left = field(l, "left_boundary_fid", false);
+  const int right = field(l, "right_boundary_fid", false);
+  for_each(l, region, [&](OGRFeature& f, const OGRGeometry& g) {
+    GLane lane;
+    lane.fid = f.GetFID();
+    lane.group = fid_field(f, group, n, "lane_group_fid");
+    lane.index = fid_field(f, index, n, "lane_index");
+    lane.speed = real_field(f, speed);
+    lane.left = fid_field(f, left, n, "left_boundary_fid");
+    lane.right = fid_field(f, right, n, "right_boundary_fid");
+    lane.polygon = largest(polygons(&g, n, lane.fid));
+    m.lanes.push_back(std::move(lane));
+  });
+}
+
+void GpkgReader::read_connectors(OGRLayer* l, const geometry::Aabb& region, RawMap& m) {
+  const char* n = kLayerNames[kConnectors];
+  const int exit = field(l, "exit_lane_fid", true);
+  const int entry = field(l, "entry_lane_fid", true);
+  const int group = field(l, "lane_group_connector_fid", true);
+  const int inter = field(l, "intersection_fid", false);
+  const int speed = field(l, "speed_limit_mps", false);
+  const int stops = field(l, "traffic_light_stop_line_fids", false);
+  for_each(l, region, [&](OGRFeature& f, const OGRGeometry& g) {
+    GConnector c;
+    c.fid = f.GetFID();
+    c.exit_lane = fid_field(f, exit, n, "exit_lane_fid");
+    c.entry_lane = fid_field(f, entry, n, "entry_lane_fid");
+    c.group = fid_field(f, group, n, "lane_group_connector_fid");
+    c.intersection = fid_field(f, inter, n, "intersection_fid");
+    c.speed = real_field(f, speed);
+    c.stop_lines = fid_list(f, stops, n, "traffic_light_stop_line_fids");
+    c.line = line(&g, n, c.fid);
+    m.connectors.push_back(std::move(c));
+  });
+}
+
+void GpkgReader::read_baselines(OGRLayer* baselines, const geometry::Aabb& region, RawMap& m) {
+  const char* n = "baseline_paths";
+  const int lane = field(baselines, "lane_fid", true);
+  const int conn = field(baselines, "lane_connector_fid", true);
+  for_each(baselines, region, [&](OGRFeature& f, const OGRGeometry& g) {
+    GBaseline b;
+    b.lane = fid_field(f, lane, n, "lane_fid");
+    b.connector = fid_field(f, conn, n, "lane_connector_fid");
+    b.points = line(&g, n, f.GetFID());
+    if (b.points.size() < 2) {
+      notes_.push_back(
+          fmt::format("map: baseline_paths fid {} has fewer than 2 points; skipped", f.GetFID()));
+      return;
+    }
+    if (b.lane) m.lane_baselines.emplace(*b.lane, b);
+    if (b.connector) m.connector_baselines.emplace(*b.connector, b);
+  });
+}
+
+void GpkgReader::read_connector_polygons(OGRLayer* l, const geometry::Aabb& region, RawMap& m) {
+  const char* n = "gen_lane_connectors_scaled_width_polygons";
+  const int conn = field(l, "lane_connector_fid", true);
+  const int left = field(l, "left_boundary_fid", false);
+  const int right = field(l, "right_boundary_fid", false);
+  for_each(l, region, [&](OGRFeature& f, const OGRGeometry& g) {
+    const auto c = fid_field(f, conn, n, "lane_connector_fid");
+    if (!c) return;
+    GConnectorPolygon p;
+    p.left = fid_field(f, left, n, "left_boundary_fid");
+    p.right = fid_field(f, right, n, "right_boundary_fid");
+    p.polygon = largest(polygons(&g, n, f.GetFID()));
+    m.connector_polygons.emplace(*c, std::move(p));
+  });
+}
+
+void GpkgReader::read_roadblocks(const Layers& layers, const geometry::Aabb& region, RawMap& m) {
+  for_each(layers[kRoadblocks], region, [&](OGRFeature& f, const OGRGeometry& g) {
+    GBlock b;
+    b.fid = f.GetFID();
+    b.polygon = largest(polygons(&g, kLayerNames[kRoadblocks], b.fid));
+    m.roadblocks.push_back(std::move(b));
+  });
+  OGRLayer* l = layers[kRoadblockConnectors];
+  const char* n = kLayerNames[kRoadblockConnectors];
+  const int from = field(l, "from_lane_group_fid", true);
+  const int to = field(l, "to_lane_group_fid", true);
+  const int inter = field(l, "intersection_fid", false);
+  for_each(l, region, [&](OGRFeature& f, const OGRGeometry& g) {
+    GBlock b;
+    b.fid = f.GetFID();
+    b.from = fid_field(f, from, n, "from_lane_group_fid");
+    b.to = fid_field(f, to, n, "to_lane_group_fid");
+    b.intersection = fid_field(f, inter, n, "intersection_fid");
+    b.polygon = largest(polygons(&g, n, b.fid));
+    m.roadblock_connectors.push_back(std::move(b));
+  });
+}
+
+void GpkgReader::read_stop_lines(OGRLayer* l, const geometry::Aabb& region, RawMap& m) {
+  const char* n = kLayerNames[kStopLines];
+  const int type = field(l, "stop_polygon_type_fid", false);
+  const int lanes = field(l, "lane_fids", false);
+  const int conns = field(l, "lane_connector_fids", false);
+  for_each(l, region, [&](OGRFeature& f, const OGRGeometry& g) {
+    GStop s;
+    s.fid = f.GetFID();
+    const auto t = fid_field(f, type, n, "stop_polygon_type_fid");
+    s.type = t && *t >= 0 && *t <= 5 ? static_cast<scenario::StopLineType>(*t)
+                                     : scenario::StopLineType::kUnknown;
+    s.lanes = fid_list(f, lanes, n, "lane_fids");
+    s.connectors = fid_list(f, conns, n, "lane_connector_fids");
+    s.polygon = largest(polygons(&g, n, s.fid));
+    m.stop_lines.push_back(std::move(s));
+  });
+}
+
+void GpkgReader::read_areas(const Layers& layers, MapLayer which, const geometry::Aabb& region,
+                            std::vector<GArea>& out, const char* type_field) {
+  OGRLayer* l = layers[which];
+  if (l == nullptr) return;
+  const int type = type_field != nullptr ? field(l, type_field, false) : -1;
+  for_each(l, region, [&](OGRFeature& f, const OGRGeometry& g) {
+    GArea a;
+    a.fid = f.GetFID();
+    if (auto t = fid_field(f, type, kLayerNames[which], type_field != nullptr ? type_field : "")) {
+      a.type = static_cast<int>(*t);
+    }
+    a.parts = polygons(&g, kLayerNames[which], a.fid);
+    if (!a.parts.empty()) out.push_back(std::move(a));
+  });
+}
+
+void GpkgReader::fail_wrong_map(OGRLayer* lanes, const geometry::Aabb& region) {
+  OGREnvelope env;
+  std::string where;
+  QuietGdal quiet;
+  if (lanes->GetExtent(&env, TRUE) == OGRERR_NONE) {
+    double x = 0.5 * (env.MinX + env.MaxX);
+    double y = 0.5 * (env.MinY + env.MaxY);
+    if (transforms(lanes).forward->Transform(1, &x, &y)) {
+      where = fmt::format(
+          " (its lanes lie around x {:.0f}, y {:.0f}; the log's ego around x {:.0f}, y {:.0f})", x,
+          y, 0.5 * (region.min.x + region.max.x), 0.5 * (region.min.y + region.max.y));
+    }
+  }
+  throw DataError(file_, "meta.projectedCoordSystem",
+                  "no lane of the map lies near the log's ego path in " + crs_ + where +
+                      ": wrong map for this log, or a wrong projected coordinate system");
+}
+
 RawMap GpkgReader::read(const geometry::Aabb& region, ImportReport& report,
                         const std::string& log_file) {
   RawMap m;
   m.crs = crs_;
-  std::array<OGRLayer*, kNumMapLayers> layers{};
+  Layers layers{};
   const std::array<bool, kNumMapLayers> required = {true,  true,  true,  true,  false, false,
                                                     false, false, false, false, false};
   for (std::size_t l = 0; l < kNumMapLayers; ++l) {
@@ -272,197 +446,29 @@ RawMap GpkgReader::read(const geometry::Aabb& region, ImportReport& report,
         "map: no gen_lane_connectors_scaled_width_polygons layer; connector polygons built "
         "from their boundaries");
   }
-
   // Every fid of the id-carrying layers (whole map), to keep the id mapping map-wide.
-  {
-    QuietGdal quiet;
-    for (std::size_t l = 0; l < kNumMapLayers; ++l) {
-      OGRLayer* lyr = layers[l];
-      if (lyr == nullptr) continue;
-      CPLStringList ignored;
-      ignored.AddString("OGR_GEOMETRY");
-      ignored.AddString("OGR_STYLE");
-      OGRFeatureDefn* defn = lyr->GetLayerDefn();
-      for (int i = 0; i < defn->GetFieldCount(); ++i)
-        ignored.AddString(defn->GetFieldDefn(i)->GetNameRef());
-      lyr->SetIgnoredFields(const_cast<const char**>(ignored.List()));
-      lyr->SetSpatialFilter(nullptr);
-      lyr->ResetReading();
-      for (OGRFeatureUniquePtr f(lyr->GetNextFeature()); f; f.reset(lyr->GetNextFeature())) {
-        m.ids.fids[l].insert(f->GetFID());
-      }
-      lyr->SetIgnoredFields(nullptr);
-    }
-  }
-  m.ids.build();
+  read_all_fids(layers, m);
 
-  // ---- lanes ----
-  {
-    OGRLayer* l = layers[kLanes];
-    const char* n = kLayerNames[kLanes];
-    const int group = field(l, "lane_group_fid", true);
-    const int index = field(l, "lane_index", false);
-    const int speed = field(l, "speed_limit_mps", false);
-    const int left = field(l, "left_boundary_fid", false);
-    const int right = field(l, "right_boundary_fid", false);
-    for_each(l, region, [&](OGRFeature& f, const OGRGeometry& g) {
-      GLane lane;
-      lane.fid = f.GetFID();
-      lane.group = fid_field(f, group, n, "lane_group_fid");
-      lane.index = fid_field(f, index, n, "lane_index");
-      lane.speed = real_field(f, speed);
-      lane.left = fid_field(f, left, n, "left_boundary_fid");
-      lane.right = fid_field(f, right, n, "right_boundary_fid");
-      lane.polygon = largest(polygons(&g, n, lane.fid));
-      m.lanes.push_back(std::move(lane));
-    });
-  }
-  // ---- lane connectors ----
-  {
-    OGRLayer* l = layers[kConnectors];
-    const char* n = kLayerNames[kConnectors];
-    const int exit = field(l, "exit_lane_fid", true);
-    const int entry = field(l, "entry_lane_fid", true);
-    const int group = field(l, "lane_group_connector_fid", true);
-    const int inter = field(l, "intersection_fid", false);
-    const int speed = field(l, "speed_limit_mps", false);
-    const int stops = field(l, "traffic_light_stop_line_fids", false);
-    for_each(l, region, [&](OGRFeature& f, const OGRGeometry& g) {
-      GConnector c;
-      c.fid = f.GetFID();
-      c.exit_lane = fid_field(f, exit, n, "exit_lane_fid");
-      c.entry_lane = fid_field(f, entry, n, "entry_lane_fid");
-      c.group = fid_field(f, group, n, "lane_group_connector_fid");
-      c.intersection = fid_field(f, inter, n, "intersection_fid");
-      c.speed = real_field(f, speed);
-      c.stop_lines = fid_list(f, stops, n, "traffic_light_stop_line_fids");
-      c.line = line(&g, n, c.fid);
-      m.connectors.push_back(std::move(c));
-    });
-  }
-  // ---- baseline paths ----
-  {
-    const char* n = "baseline_paths";
-    const int lane = field(baselines, "lane_fid", true);
-    const int conn = field(baselines, "lane_connector_fid", true);
-    for_each(baselines, region, [&](OGRFeature& f, const OGRGeometry& g) {
-      GBaseline b;
-      b.lane = fid_field(f, lane, n, "lane_fid");
-      b.connector = fid_field(f, conn, n, "lane_connector_fid");
-      b.points = line(&g, n, f.GetFID());
-      if (b.points.size() < 2) {
-        notes_.push_back(
-            fmt::format("map: baseline_paths fid {} has fewer than 2 points; skipped", f.GetFID()));
-        return;
-      }
-      if (b.lane) m.lane_baselines.emplace(*b.lane, b);
-      if (b.connector) m.connector_baselines.emplace(*b.connector, b);
-    });
-  }
-  // ---- boundaries ----
+  read_lanes(layers[kLanes], region, m);
+  read_connectors(layers[kConnectors], region, m);
+  read_baselines(baselines, region, m);
   if (OGRLayer* l = layers[kBoundaries]) {
     for_each(l, region, [&](OGRFeature& f, const OGRGeometry& g) {
       m.boundaries.emplace(f.GetFID(), line(&g, kLayerNames[kBoundaries], f.GetFID()));
     });
   }
-  // ---- connector polygons ----
-  if (connector_polys != nullptr) {
-    const char* n = "gen_lane_connectors_scaled_width_polygons";
-    const int conn = field(connector_polys, "lane_connector_fid", true);
-    const int left = field(connector_polys, "left_boundary_fid", false);
-    const int right = field(connector_polys, "right_boundary_fid", false);
-    for_each(connector_polys, region, [&](OGRFeature& f, const OGRGeometry& g) {
-      const auto c = fid_field(f, conn, n, "lane_connector_fid");
-      if (!c) return;
-      GConnectorPolygon p;
-      p.left = fid_field(f, left, n, "left_boundary_fid");
-      p.right = fid_field(f, right, n, "right_boundary_fid");
-      p.polygon = largest(polygons(&g, n, f.GetFID()));
-      m.connector_polygons.emplace(*c, std::move(p));
-    });
-  }
-  // ---- roadblocks and roadblock connectors ----
-  for_each(layers[kRoadblocks], region, [&](OGRFeature& f, const OGRGeometry& g) {
-    GBlock b;
-    b.fid = f.GetFID();
-    b.polygon = largest(polygons(&g, kLayerNames[kRoadblocks], b.fid));
-    m.roadblocks.push_back(std::move(b));
-  });
-  {
-    OGRLayer* l = layers[kRoadblockConnectors];
-    const char* n = kLayerNames[kRoadblockConnectors];
-    const int from = field(l, "from_lane_group_fid", true);
-    const int to = field(l, "to_lane_group_fid", true);
-    const int inter = field(l, "intersection_fid", false);
-    for_each(l, region, [&](OGRFeature& f, const OGRGeometry& g) {
-      GBlock b;
-      b.fid = f.GetFID();
-      b.from = fid_field(f, from, n, "from_lane_group_fid");
-      b.to = fid_field(f, to, n, "to_lane_group_fid");
-      b.intersection = fid_field(f, inter, n, "intersection_fid");
-      b.polygon = largest(polygons(&g, n, b.fid));
-      m.roadblock_connectors.push_back(std::move(b));
-    });
-  }
-  // ---- stop lines ----
-  if (OGRLayer* l = layers[kStopLines]) {
-    const char* n = kLayerNames[kStopLines];
-    const int type = field(l, "stop_polygon_type_fid", false);
-    const int lanes = field(l, "lane_fids", false);
-    const int conns = field(l, "lane_connector_fids", false);
-    for_each(l, region, [&](OGRFeature& f, const OGRGeometry& g) {
-      GStop s;
-      s.fid = f.GetFID();
-      const auto t = fid_field(f, type, n, "stop_polygon_type_fid");
-      s.type = t && *t >= 0 && *t <= 5 ? static_cast<scenario::StopLineType>(*t)
-                                       : scenario::StopLineType::kUnknown;
-      s.lanes = fid_list(f, lanes, n, "lane_fids");
-      s.connectors = fid_list(f, conns, n, "lane_connector_fids");
-      s.polygon = largest(polygons(&g, n, s.fid));
-      m.stop_lines.push_back(std::move(s));
-    });
-  }
-  // ---- areas ----
-  auto areas = [&](MapLayer which, std::vector<GArea>& out, const char* type_field) {
-    OGRLayer* l = layers[which];
-    if (l == nullptr) return;
-    const int type = type_field != nullptr ? field(l, type_field, false) : -1;
-    for_each(l, region, [&](OGRFeature& f, const OGRGeometry& g) {
-      GArea a;
-      a.fid = f.GetFID();
-      if (auto t =
-              fid_field(f, type, kLayerNames[which], type_field != nullptr ? type_field : "")) {
-        a.type = static_cast<int>(*t);
-      }
-      a.parts = polygons(&g, kLayerNames[which], a.fid);
-      if (!a.parts.empty()) out.push_back(std::move(a));
-    });
-  };
-  areas(kIntersections, m.intersections, "intersection_type_fid");
-  areas(kCrosswalks, m.crosswalks, nullptr);
-  areas(kRoadSegments, m.road_segments, nullptr);
-  areas(kGenericAreas, m.generic_areas, nullptr);
-  areas(kCarparks, m.carparks, nullptr);
+  if (connector_polys != nullptr) read_connector_polygons(connector_polys, region, m);
+  read_roadblocks(layers, region, m);
+  if (OGRLayer* l = layers[kStopLines]) read_stop_lines(l, region, m);
+  read_areas(layers, kIntersections, region, m.intersections, "intersection_type_fid");
+  read_areas(layers, kCrosswalks, region, m.crosswalks, nullptr);
+  read_areas(layers, kRoadSegments, region, m.road_segments, nullptr);
+  read_areas(layers, kGenericAreas, region, m.generic_areas, nullptr);
+  read_areas(layers, kCarparks, region, m.carparks, nullptr);
 
   // A log whose ego never comes near a lane of the map was paired with the wrong map, or the map
   // names the wrong projected CRS.
-  if (m.lanes.empty() && !m.ids.fids[kLanes].empty()) {
-    OGREnvelope env;
-    std::string where;
-    QuietGdal quiet;
-    if (layers[kLanes]->GetExtent(&env, TRUE) == OGRERR_NONE) {
-      double x = 0.5 * (env.MinX + env.MaxX);
-      double y = 0.5 * (env.MinY + env.MaxY);
-      if (transforms(layers[kLanes]).forward->Transform(1, &x, &y)) {
-        where = fmt::format(
-            " (its lanes lie around x {:.0f}, y {:.0f}; the log's ego around x {:.0f}, y {:.0f})",
-            x, y, 0.5 * (region.min.x + region.max.x), 0.5 * (region.min.y + region.max.y));
-      }
-    }
-    throw DataError(file_, "meta.projectedCoordSystem",
-                    "no lane of the map lies near the log's ego path in " + crs_ + where +
-                        ": wrong map for this log, or a wrong projected coordinate system");
-  }
+  if (m.lanes.empty() && !m.ids.fids[kLanes].empty()) fail_wrong_map(layers[kLanes], region);
   for (const auto& n : m.ids.notes) m.notes.push_back(n);
   for (const auto& n : notes_) {
     m.notes.push_back(n);

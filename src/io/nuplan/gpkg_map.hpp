@@ -232,6 +232,19 @@ class GpkgReader {
   std::vector<Polygon> polygons(const OGRGeometry* g, const char* layer, GIntBig fid) const;
   Polygon largest(const std::vector<Polygon>& parts) const;
 
+  // read()'s steps, layer by layer.
+  using Layers = std::array<OGRLayer*, kNumMapLayers>;
+  void read_all_fids(const Layers& layers, RawMap& m);
+  void read_lanes(OGRLayer* l, const geometry::Aabb& region, RawMap& m);
+  void read_connectors(OGRLayer* l, const geometry::Aabb& region, RawMap& m);
+  void read_baselines(OGRLayer* baselines, const geometry::Aabb& region, RawMap& m);
+  void read_connector_polygons(OGRLayer* l, const geometry::Aabb& region, RawMap& m);
+  void read_roadblocks(const Layers& layers, const geometry::Aabb& region, RawMap& m);
+  void read_stop_lines(OGRLayer* l, const geometry::Aabb& region, RawMap& m);
+  void read_areas(const Layers& layers, MapLayer which, const geometry::Aabb& region,
+                  std::vector<GArea>& out, const char* type_field);
+  [[noreturn]] void fail_wrong_map(OGRLayer* lanes, const geometry::Aabb& region);
+
   std::string file_;
   GDALDatasetUniquePtr ds_;
   std::string crs_;
