@@ -373,9 +373,11 @@ std::vector<scenario::StoreEntry> val_selection(const std::string& store_path,
   return out;
 }
 
-int run_rounds(const AggregateConfig& cfg, const fs::path& run, bool resume,
-               const RoundHooks& hooks) {
-  cfg.validate();
+namespace {
+
+// A run directory's saved config must match this one, but for the rounds and jobs (a resume may
+// run more rounds, on more cores); then the config is (re)written.
+void check_and_save_config(const AggregateConfig& cfg, const fs::path& run, bool resume) {
   const fs::path cfg_path = run / "aggregate.json";
   if (fs::exists(cfg_path)) {
     if (!resume)
@@ -384,7 +386,7 @@ int run_rounds(const AggregateConfig& cfg, const fs::path& run, bool resume,
     const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
     json saved = json::parse(AggregateConfig::from_json(text, cfg_path.string()).to_json());
     json now = json::parse(cfg.to_json());
-    for (const char* k : {"rounds", "jobs"}) {  // a resume may run more rounds, on more cores
+    for (const char* k : {"rounds", "jobs"}) {
       saved.erase(k);
       now.erase(k);
     }
@@ -393,6 +395,129 @@ int run_rounds(const AggregateConfig& cfg, const fs::path& run, bool resume,
   }
   fs::create_directories(run);
   write_file_atomic(cfg_path, cfg.to_json() + "\n");
+}
+
+// Runs the round's rollouts not yet on disk on cfg.jobs threads (the first error stops them).
+void run_rollout_jobs(const AggregateConfig& cfg, const fs::path& dir, int r, double beta,
+                      const std::string& learner, const RoundHooks& hooks,
+                      const std::vector<RolloutJob>& jobs) {
+  std::vector<const RolloutJob*> todo;
+  for (const auto& j : jobs)
+    if (!fs::exists(dir / "rollouts" / (j.key + ".json"))) todo.push_back(&j);
+  ProgressLine progress(fmt::format("round {} rollouts (beta {:g})", r, beta), jobs.size());
+  progress.set_quiet(hooks.quiet);
+  progress.skip(jobs.size() - todo.size());
+  std::atomic<std::size_t> next{0};
+  std::atomic<std::size_t> done{jobs.size() - todo.size()};
+  std::mutex mu;
+  std::exception_ptr error;
+  bool stopped = false;
+  auto worker = [&]() {
+    const auto store = scenario::ScenarioStore::open(cfg.store);
+    for (;;) {
+      {
+        std::lock_guard<std::mutex> lock(mu);
+        if (error || stopped) return;
+      }
+      const std::size_t i = next++;
+      if (i >= todo.size()) return;
+      try {
+        const scenario::Scenario sc = store.load(todo[i]->scenario_id);
+        run_rollout(cfg, dir, *todo[i], beta, learner, sc);
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(mu);
+        if (!error) error = std::current_exception();
+        return;
+      }
+      std::lock_guard<std::mutex> lock(mu);
+      const std::size_t d = ++done;
+      progress.advance(1, todo[i]->key);
+      if (hooks.on_rollout && !hooks.on_rollout(r, d)) stopped = true;
+    }
+  };
+  std::vector<std::thread> threads;
+  for (int k = 0;
+       k < std::min<int>(cfg.jobs, static_cast<int>(std::max<std::size_t>(1, todo.size()))); ++k)
+    threads.emplace_back(worker);
+  for (auto& t : threads) t.join();
+  progress.finish();
+  if (error) std::rethrow_exception(error);
+  if (stopped) throw Error("stopped by hook");
+}
+
+// Step 1 of a round: the rollouts, labelled by the teacher (resumable per rollout), and their
+// totals in round.json.
+void rollouts_step(const AggregateConfig& cfg, const fs::path& dir, int r, double beta,
+                   const std::string& learner, const RoundHooks& hooks, json& round) {
+  if (round.contains("rollout_wall_s")) return;
+  const auto t0 = std::chrono::steady_clock::now();
+  const double c0 = process_cpu_seconds();
+  const std::vector<RolloutJob> jobs = plan_rollouts(cfg, r);
+  run_rollout_jobs(cfg, dir, r, beta, learner, hooks, jobs);
+  round["rollout_wall_s"] = since(t0);
+  round["rollout_cpu_s"] = process_cpu_seconds() - c0;
+  double score = 0.0;
+  std::size_t n = 0, teacher = 0, learner_steps = 0, failed = 0;
+  for (const auto& j : jobs) {
+    const json rj = read_json(dir / "rollouts" / (j.key + ".json"));
+    if (rj.contains("error")) {
+      ++failed;
+      continue;
+    }
+    score += rj["score"].get<double>();
+    teacher += rj["teacher_steps"].get<std::size_t>();
+    learner_steps += rj["learner_steps"].get<std::size_t>();
+    ++n;
+  }
+  round["rollouts"] = n;
+  round["rollouts_skipped"] = failed;
+  round["rollout_mean_score"] = n > 0 ? 100.0 * score / static_cast<double>(n) : 0.0;
+  round["teacher_share_driven"] =
+      teacher + learner_steps > 0
+          ? static_cast<double>(teacher) / static_cast<double>(teacher + learner_steps)
+          : 0.0;
+  write_file_atomic(dir / "round.json", round.dump(2));
+}
+
+// Step 2: train on from the learner's weights over the round's mix (resumable: the trainer's own
+// --resume); leaves dir/model.dpt.
+void train_step(const AggregateConfig& cfg, const train::TrainConfig& base, const fs::path& dir,
+                int r, const std::string& learner, const json& mix, const RoundHooks& hooks,
+                json& round) {
+  if (fs::exists(dir / "model.dpt")) return;
+  const auto t0 = std::chrono::steady_clock::now();
+  const double c0 = process_cpu_seconds();
+  train::TrainConfig tc = base;
+  tc.data = dir.string();
+  tc.init_weights = learner;
+  if (!cfg.output_normalization.empty()) tc.output_normalization = cfg.output_normalization;
+  tc.val_data = cfg.val_data;
+  if (cfg.val_data.empty()) tc.max_val_samples = 0;
+  tc.warmup_epochs = 0;
+  tc.seed = base.seed + static_cast<std::uint64_t>(r);
+  tc.max_steps = cfg.steps_per_round;
+  const std::size_t n = mix["total_weighted"].get<std::size_t>();
+  const std::size_t per_epoch =
+      std::max<std::size_t>(1, n / static_cast<std::size_t>(tc.batch_size));
+  tc.epochs = static_cast<int>(static_cast<std::size_t>(cfg.steps_per_round) / per_epoch + 1);
+  train::TrainHooks th;
+  th.quiet = hooks.quiet;
+  const bool again = fs::exists(dir / "train" / "checkpoints" / "state.pt");
+  const train::TrainResult tr = train::train(tc, dir / "train", again, th);
+  copy_atomic(dir / "train" / "model.dpt", dir / "model.dpt");
+  round["train_wall_s"] = round.value("train_wall_s", 0.0) + since(t0);
+  round["train_cpu_s"] = round.value("train_cpu_s", 0.0) + process_cpu_seconds() - c0;
+  round["train_steps"] = tr.steps;
+  round["train_last_loss"] = tr.last_loss;
+  write_file_atomic(dir / "round.json", round.dump(2));
+}
+
+}  // namespace
+
+int run_rounds(const AggregateConfig& cfg, const fs::path& run, bool resume,
+               const RoundHooks& hooks) {
+  cfg.validate();
+  check_and_save_config(cfg, run, resume);
   const std::vector<scenario::StoreEntry> val =
       val_selection(cfg.store, cfg.val_split, cfg.val_per_type);
   auto say = [&](const std::string& s) {
@@ -423,78 +548,7 @@ int run_rounds(const AggregateConfig& cfg, const fs::path& run, bool resume,
     round["beta"] = beta;
     round["learner_model"] = current;
 
-    // 1. Rollouts, labelled by the teacher (resumable per rollout).
-    if (!round.contains("rollout_wall_s")) {
-      const auto t0 = std::chrono::steady_clock::now();
-      const double c0 = process_cpu_seconds();
-      const std::vector<RolloutJob> jobs = plan_rollouts(cfg, r);
-      std::vector<const RolloutJob*> todo;
-      for (const auto& j : jobs)
-        if (!fs::exists(dir / "rollouts" / (j.key + ".json"))) todo.push_back(&j);
-      ProgressLine progress(fmt::format("round {} rollouts (beta {:g})", r, beta), jobs.size());
-      progress.set_quiet(hooks.quiet);
-      progress.skip(jobs.size() - todo.size());
-      std::atomic<std::size_t> next{0};
-      std::atomic<std::size_t> done{jobs.size() - todo.size()};
-      std::mutex mu;
-      std::exception_ptr error;
-      bool stopped = false;
-      auto worker = [&]() {
-        const auto store = scenario::ScenarioStore::open(cfg.store);
-        for (;;) {
-          {
-            std::lock_guard<std::mutex> lock(mu);
-            if (error || stopped) return;
-          }
-          const std::size_t i = next++;
-          if (i >= todo.size()) return;
-          try {
-            const scenario::Scenario sc = store.load(todo[i]->scenario_id);
-            run_rollout(cfg, dir, *todo[i], beta, current, sc);
-          } catch (...) {
-            std::lock_guard<std::mutex> lock(mu);
-            if (!error) error = std::current_exception();
-            return;
-          }
-          std::lock_guard<std::mutex> lock(mu);
-          const std::size_t d = ++done;
-          progress.advance(1, todo[i]->key);
-          if (hooks.on_rollout && !hooks.on_rollout(r, d)) stopped = true;
-        }
-      };
-      std::vector<std::thread> threads;
-      for (int k = 0;
-           k < std::min<int>(cfg.jobs, static_cast<int>(std::max<std::size_t>(1, todo.size())));
-           ++k)
-        threads.emplace_back(worker);
-      for (auto& t : threads) t.join();
-      progress.finish();
-      if (error) std::rethrow_exception(error);
-      if (stopped) throw Error("stopped by hook");
-      round["rollout_wall_s"] = since(t0);
-      round["rollout_cpu_s"] = process_cpu_seconds() - c0;
-      double score = 0.0;
-      std::size_t n = 0, teacher = 0, learner = 0, failed = 0;
-      for (const auto& j : jobs) {
-        const json rj = read_json(dir / "rollouts" / (j.key + ".json"));
-        if (rj.contains("error")) {
-          ++failed;
-          continue;
-        }
-        score += rj["score"].get<double>();
-        teacher += rj["teacher_steps"].get<std::size_t>();
-        learner += rj["learner_steps"].get<std::size_t>();
-        ++n;
-      }
-      round["rollouts"] = n;
-      round["rollouts_skipped"] = failed;
-      round["rollout_mean_score"] = n > 0 ? 100.0 * score / static_cast<double>(n) : 0.0;
-      round["teacher_share_driven"] =
-          teacher + learner > 0
-              ? static_cast<double>(teacher) / static_cast<double>(teacher + learner)
-              : 0.0;
-      write_file_atomic(dir / "round.json", round.dump(2));
-    }
+    rollouts_step(cfg, dir, r, beta, current, hooks, round);
     write_round_mix(cfg, run, r);
     const json mix = read_json(dir / "mix.json");
     round["mix"] = mix;
@@ -502,38 +556,10 @@ int run_rounds(const AggregateConfig& cfg, const fs::path& run, bool resume,
                     mix["rounds"].back()["samples"].get<std::size_t>(),
                     mix["total_samples"].get<std::size_t>(),
                     mix["total_weighted"].get<std::size_t>()));
-
-    // 2. Train on from the current weights (resumable: the trainer's own --resume).
-    if (!fs::exists(dir / "model.dpt")) {
-      const auto t0 = std::chrono::steady_clock::now();
-      const double c0 = process_cpu_seconds();
-      train::TrainConfig tc = base;
-      tc.data = dir.string();
-      tc.init_weights = current;
-      if (!cfg.output_normalization.empty()) tc.output_normalization = cfg.output_normalization;
-      tc.val_data = cfg.val_data;
-      if (cfg.val_data.empty()) tc.max_val_samples = 0;
-      tc.warmup_epochs = 0;
-      tc.seed = base.seed + static_cast<std::uint64_t>(r);
-      tc.max_steps = cfg.steps_per_round;
-      const std::size_t n = mix["total_weighted"].get<std::size_t>();
-      const std::size_t per_epoch =
-          std::max<std::size_t>(1, n / static_cast<std::size_t>(tc.batch_size));
-      tc.epochs = static_cast<int>(static_cast<std::size_t>(cfg.steps_per_round) / per_epoch + 1);
-      train::TrainHooks th;
-      th.quiet = hooks.quiet;
-      const bool again = fs::exists(dir / "train" / "checkpoints" / "state.pt");
-      const train::TrainResult tr = train::train(tc, dir / "train", again, th);
-      copy_atomic(dir / "train" / "model.dpt", dir / "model.dpt");
-      round["train_wall_s"] = round.value("train_wall_s", 0.0) + since(t0);
-      round["train_cpu_s"] = round.value("train_cpu_s", 0.0) + process_cpu_seconds() - c0;
-      round["train_steps"] = tr.steps;
-      round["train_last_loss"] = tr.last_loss;
-      write_file_atomic(dir / "round.json", round.dump(2));
-    }
+    train_step(cfg, base, dir, r, current, mix, hooks, round);
     current = fs::absolute(dir / "model.dpt").string();
 
-    // 3. The val mini-benchmark (resumable per mode).
+    // Step 3: the val mini-benchmark (resumable per mode).
     if (!round.contains("val")) {
       const auto t0 = std::chrono::steady_clock::now();
       const double c0 = process_cpu_seconds();
