@@ -116,32 +116,20 @@ bool slide_sideways(Live& v, const Vec2& front, double lane_dir) {
 
 double cpu_seconds() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC; }
 
-}  // namespace
-
-Recording record_simulation(const RoadNetwork& net, Demand& demand, const SimulationConfig& cfg) {
-  Recording rec;
-  rec.dt_s = cfg.step_s;
-  const double t_cpu0 = cpu_seconds();
-  int offset = 0;
-  for (const auto& t : net.tls) {
-    rec.signal_offset.push_back(offset);
-    offset += static_cast<int>(libsumo::TrafficLight::getRedYellowGreenState(t).size());
-  }
-  const int per_second = std::max(1, static_cast<int>(std::lround(1.0 / cfg.step_s)));
-  const int warm = static_cast<int>(std::lround(cfg.warmup_s / cfg.step_s));
-  const int total = warm + static_cast<int>(std::lround(cfg.record_s / cfg.step_s));
+// record_simulation's steps: what SUMO reports after each simulation step, into `rec`.
+struct StepRecorder {
+  const RoadNetwork& net;
+  Demand& demand;
+  Recording& rec;
   std::unordered_map<std::string, Live> live;
   std::unordered_map<std::string, int> person_object;
-  rec.steps = total - warm;
-  rec.signal_states.reserve(static_cast<std::size_t>(rec.steps));
 
-  for (int k = 0; k < total; ++k) {
-    if (k % per_second == 0) demand.tick(libsumo::Simulation::getTime());
-    libsumo::Simulation::step();
-    const bool recording = k >= warm;
-    const int rs = k - warm;
-    if (recording && rs == 0) rec.start_time_s = libsumo::Simulation::getTime();
+  StepRecorder(const RoadNetwork& network, Demand& d, Recording& out)
+      : net(network), demand(d), rec(out) {}
 
+  // Teleported vehicles are marked and forgotten (a reappearance is a new vehicle), arrived ones
+  // forgotten; returns the vehicles colliding now.
+  std::unordered_set<std::string> departures_and_collisions(bool recording) {
     for (const auto& id : libsumo::Simulation::getStartingTeleportIDList()) {
       auto it = live.find(id);
       if (it != live.end()) {
@@ -156,8 +144,87 @@ Recording record_simulation(const RoadNetwork& net, Demand& demand, const Simula
       for (const auto& id : libsumo::Simulation::getCollidingVehiclesIDList()) colliding.insert(id);
       if (recording) rec.collisions += static_cast<int>(colliding.size());
     }
+    return colliding;
+  }
 
-    const std::vector<std::string> ids = libsumo::Vehicle::getIDList();
+  // The rear axle is dragged along by the middle of the vehicle, which SUMO's front has passed
+  // half a length earlier (a tractrix): it moves along the heading. It is tracked from the
+  // vehicle's insertion, warm-up included: started from a later heading, it could begin ahead
+  // of the middle and be pushed backwards.
+  static void drag_rear_axle(Live& v, double length) {
+    const Vec2 middle = back_point(v, 0.5 * length);
+    const double d = (0.5 - kRearOverhang) * length;
+    if (!v.has_rear) {
+      v.rear = middle - geometry::unit_from_angle(v.first_heading) * d;
+      v.has_rear = true;
+    } else {
+      const Vec2 to_middle = middle - v.rear;
+      if (to_middle.norm() > 1e-6) v.rear = middle - to_middle * (d / to_middle.norm());
+    }
+    v.middle = middle;
+  }
+
+  // The object of a vehicle first seen while recording.
+  ObjectTrack vehicle_object(const std::string& id, double length, int rs) const {
+    ObjectTrack o;
+    o.sumo_id = id;
+    o.type = demand.type_index(libsumo::Vehicle::getTypeID(id));
+    const std::string kind = o.type >= 0 ? demand.types()[o.type].kind : "car";
+    o.category =
+        kind == "bicycle" ? scenario::AgentCategory::kBicycle : scenario::AgentCategory::kVehicle;
+    o.pickup = demand.has_pickup(id);
+    o.length_m = length;
+    o.width_m = libsumo::Vehicle::getWidth(id);
+    o.height_m = libsumo::Vehicle::getHeight(id);
+    o.first = rs;
+    for (const auto& e : libsumo::Vehicle::getRoute(id)) o.route.push_back(net.edge(e));
+    return o;
+  }
+
+  // One recorded step of a vehicle: its box centre and heading (rigid vehicles from the rear
+  // axle to the middle, long ones along the chord of their trace), speed, flags and lane.
+  void record_vehicle(ObjectTrack& o, Live& v, const std::string& id, const Vec2& front,
+                      double length, int lane, bool slid,
+                      const std::unordered_set<std::string>& colliding) const {
+    double heading = 0.0;
+    Vec2 c;
+    if (length <= kMaxRigidLength) {
+      heading = (v.middle - v.rear).angle();
+      c = v.middle;
+    } else {
+      const Vec2 back = back_point(v, length);
+      const Vec2 chord = front - back;
+      heading = chord.norm() > 0.5 * length ? chord.angle()
+                                            : sumo_heading(libsumo::Vehicle::getAngle(id));
+      c = chord.norm() > 0.5 * length ? (front + back) * 0.5
+                                      : front - geometry::unit_from_angle(heading) * (0.5 * length);
+    }
+    o.x.push_back(static_cast<float>(c.x));
+    o.y.push_back(static_cast<float>(c.y));
+    o.heading.push_back(static_cast<float>(heading));
+    o.speed.push_back(static_cast<float>(libsumo::Vehicle::getSpeed(id)));
+    o.accel.push_back(static_cast<float>(libsumo::Vehicle::getAcceleration(id)));
+    std::uint8_t flags = 0;
+    if (o.pickup && (libsumo::Vehicle::getStopState(id) & 1) != 0) flags |= kFlagStopped;
+    if (colliding.count(id) != 0) {
+      flags |= kFlagColliding;
+      o.collided = true;
+    }
+    if (slid) flags |= kFlagSlide;
+    if (lane >= 0 && v.last_lane >= 0 && lane != v.last_lane && !net.lanes[lane].internal &&
+        net.lanes[lane].edge == net.lanes[v.last_lane].edge)
+      flags |= kFlagLaneChange;
+    v.last_lane = lane;
+    o.lane.push_back(lane);
+    o.flags.push_back(flags);
+    o.route_index.push_back(static_cast<std::int16_t>(libsumo::Vehicle::getRouteIndex(id)));
+    o.leader.push_back(-1);
+    o.leader_gap.push_back(0.0f);
+  }
+
+  // Every vehicle of this step (tracked through warm-up, recorded after it).
+  void vehicles(const std::vector<std::string>& ids, bool recording, int rs,
+                const std::unordered_set<std::string>& colliding) {
     for (const auto& id : ids) {
       const libsumo::TraCIPosition pos = libsumo::Vehicle::getPosition(id);
       const Vec2 front{pos.x, pos.y};
@@ -173,117 +240,93 @@ Recording record_simulation(const RoadNetwork& net, Demand& demand, const Simula
       const double length = libsumo::Vehicle::getLength(id);
       const bool slid = slide_sideways(v, front, lane_dir);
       push_front_position(v, front, length);
-      if (length <= kMaxRigidLength) {
-        // The rear axle is dragged along by the middle of the vehicle, which SUMO's front has
-        // passed half a length earlier (a tractrix): it moves along the heading. It is tracked
-        // from the vehicle's insertion, warm-up included: started from a later heading, it
-        // could begin ahead of the middle and be pushed backwards.
-        const Vec2 middle = back_point(v, 0.5 * length);
-        const double d = (0.5 - kRearOverhang) * length;
-        if (!v.has_rear) {
-          v.rear = middle - geometry::unit_from_angle(v.first_heading) * d;
-          v.has_rear = true;
-        } else {
-          const Vec2 to_middle = middle - v.rear;
-          if (to_middle.norm() > 1e-6) v.rear = middle - to_middle * (d / to_middle.norm());
-        }
-        v.middle = middle;
-      }
+      if (length <= kMaxRigidLength) drag_rear_axle(v, length);
       if (!recording) continue;
       if (v.object < 0) {
+        v.object = static_cast<int>(rec.objects.size());
+        rec.objects.push_back(vehicle_object(id, length, rs));
+      }
+      record_vehicle(rec.objects[v.object], v, id, front, length, lane, slid, colliding);
+    }
+  }
+
+  // Leaders, once every vehicle of this step has its object.
+  void leaders(const std::vector<std::string>& ids) {
+    for (const auto& id : ids) {
+      const Live& v = live.at(id);
+      const auto [leader, gap] = libsumo::Vehicle::getLeader(id, 60.0);
+      if (leader.empty()) continue;
+      auto lt = live.find(leader);
+      if (lt == live.end() || lt->second.object < 0) continue;
+      rec.objects[v.object].leader.back() = lt->second.object;
+      rec.objects[v.object].leader_gap.back() = static_cast<float>(gap);
+    }
+  }
+
+  void persons(int rs) {
+    for (const auto& id : libsumo::Person::getIDList()) {
+      auto [it, inserted] = person_object.try_emplace(id, -1);
+      if (it->second < 0) {
         ObjectTrack o;
         o.sumo_id = id;
-        o.type = demand.type_index(libsumo::Vehicle::getTypeID(id));
-        const std::string kind = o.type >= 0 ? demand.types()[o.type].kind : "car";
-        o.category = kind == "bicycle" ? scenario::AgentCategory::kBicycle
-                                       : scenario::AgentCategory::kVehicle;
-        o.pickup = demand.has_pickup(id);
-        o.length_m = length;
-        o.width_m = libsumo::Vehicle::getWidth(id);
-        o.height_m = libsumo::Vehicle::getHeight(id);
+        o.person = true;
+        o.category = scenario::AgentCategory::kPedestrian;
+        o.type = demand.type_index(libsumo::Person::getTypeID(id));
+        const auto& t = o.type >= 0 ? demand.types()[o.type] : demand.types().back();
+        o.length_m = t.length_m;
+        o.width_m = t.width_m;
+        o.height_m = t.height_m;
         o.first = rs;
-        for (const auto& e : libsumo::Vehicle::getRoute(id)) o.route.push_back(net.edge(e));
-        v.object = static_cast<int>(rec.objects.size());
+        it->second = static_cast<int>(rec.objects.size());
         rec.objects.push_back(std::move(o));
       }
-      ObjectTrack& o = rec.objects[v.object];
-      double heading = 0.0;
-      Vec2 c;
-      if (length <= kMaxRigidLength) {
-        heading = (v.middle - v.rear).angle();
-        c = v.middle;
-      } else {
-        const Vec2 back = back_point(v, length);
-        const Vec2 chord = front - back;
-        heading = chord.norm() > 0.5 * length ? chord.angle()
-                                              : sumo_heading(libsumo::Vehicle::getAngle(id));
-        c = chord.norm() > 0.5 * length
-                ? (front + back) * 0.5
-                : front - geometry::unit_from_angle(heading) * (0.5 * length);
-      }
-      o.x.push_back(static_cast<float>(c.x));
-      o.y.push_back(static_cast<float>(c.y));
-      o.heading.push_back(static_cast<float>(heading));
-      o.speed.push_back(static_cast<float>(libsumo::Vehicle::getSpeed(id)));
-      o.accel.push_back(static_cast<float>(libsumo::Vehicle::getAcceleration(id)));
-      std::uint8_t flags = 0;
-      if (o.pickup && (libsumo::Vehicle::getStopState(id) & 1) != 0) flags |= kFlagStopped;
-      if (colliding.count(id) != 0) {
-        flags |= kFlagColliding;
-        o.collided = true;
-      }
-      if (slid) flags |= kFlagSlide;
-      if (lane >= 0 && v.last_lane >= 0 && lane != v.last_lane && !net.lanes[lane].internal &&
-          net.lanes[lane].edge == net.lanes[v.last_lane].edge)
-        flags |= kFlagLaneChange;
-      v.last_lane = lane;
-      o.lane.push_back(lane);
-      o.flags.push_back(flags);
-      o.route_index.push_back(static_cast<std::int16_t>(libsumo::Vehicle::getRouteIndex(id)));
+      ObjectTrack& o = rec.objects[it->second];
+      if (o.last() != rs - 1) continue;  // a gap (should not happen): keep the first part
+      const libsumo::TraCIPosition pos = libsumo::Person::getPosition(id);
+      o.x.push_back(static_cast<float>(pos.x));
+      o.y.push_back(static_cast<float>(pos.y));
+      o.heading.push_back(static_cast<float>(sumo_heading(libsumo::Person::getAngle(id))));
+      o.speed.push_back(static_cast<float>(libsumo::Person::getSpeed(id)));
+      o.accel.push_back(0.0f);
+      o.lane.push_back(net.lane(libsumo::Person::getLaneID(id)));
       o.leader.push_back(-1);
       o.leader_gap.push_back(0.0f);
+      o.flags.push_back(0);
+      o.route_index.push_back(0);
     }
+  }
+};
+
+}  // namespace
+
+Recording record_simulation(const RoadNetwork& net, Demand& demand, const SimulationConfig& cfg) {
+  Recording rec;
+  rec.dt_s = cfg.step_s;
+  const double t_cpu0 = cpu_seconds();
+  int offset = 0;
+  for (const auto& t : net.tls) {
+    rec.signal_offset.push_back(offset);
+    offset += static_cast<int>(libsumo::TrafficLight::getRedYellowGreenState(t).size());
+  }
+  const int per_second = std::max(1, static_cast<int>(std::lround(1.0 / cfg.step_s)));
+  const int warm = static_cast<int>(std::lround(cfg.warmup_s / cfg.step_s));
+  const int total = warm + static_cast<int>(std::lround(cfg.record_s / cfg.step_s));
+  StepRecorder step(net, demand, rec);
+  rec.steps = total - warm;
+  rec.signal_states.reserve(static_cast<std::size_t>(rec.steps));
+
+  for (int k = 0; k < total; ++k) {
+    if (k % per_second == 0) demand.tick(libsumo::Simulation::getTime());
+    libsumo::Simulation::step();
+    const bool recording = k >= warm;
+    const int rs = k - warm;
+    if (recording && rs == 0) rec.start_time_s = libsumo::Simulation::getTime();
+    const std::unordered_set<std::string> colliding = step.departures_and_collisions(recording);
+    const std::vector<std::string> ids = libsumo::Vehicle::getIDList();
+    step.vehicles(ids, recording, rs, colliding);
     if (recording) {
-      // Leaders, once every vehicle of this step has its object.
-      for (const auto& id : ids) {
-        const Live& v = live.at(id);
-        const auto [leader, gap] = libsumo::Vehicle::getLeader(id, 60.0);
-        if (leader.empty()) continue;
-        auto lt = live.find(leader);
-        if (lt == live.end() || lt->second.object < 0) continue;
-        rec.objects[v.object].leader.back() = lt->second.object;
-        rec.objects[v.object].leader_gap.back() = static_cast<float>(gap);
-      }
-      for (const auto& id : libsumo::Person::getIDList()) {
-        auto [it, inserted] = person_object.try_emplace(id, -1);
-        if (it->second < 0) {
-          ObjectTrack o;
-          o.sumo_id = id;
-          o.person = true;
-          o.category = scenario::AgentCategory::kPedestrian;
-          o.type = demand.type_index(libsumo::Person::getTypeID(id));
-          const auto& t = o.type >= 0 ? demand.types()[o.type] : demand.types().back();
-          o.length_m = t.length_m;
-          o.width_m = t.width_m;
-          o.height_m = t.height_m;
-          o.first = rs;
-          it->second = static_cast<int>(rec.objects.size());
-          rec.objects.push_back(std::move(o));
-        }
-        ObjectTrack& o = rec.objects[it->second];
-        if (o.last() != rs - 1) continue;  // a gap (should not happen): keep the first part
-        const libsumo::TraCIPosition pos = libsumo::Person::getPosition(id);
-        o.x.push_back(static_cast<float>(pos.x));
-        o.y.push_back(static_cast<float>(pos.y));
-        o.heading.push_back(static_cast<float>(sumo_heading(libsumo::Person::getAngle(id))));
-        o.speed.push_back(static_cast<float>(libsumo::Person::getSpeed(id)));
-        o.accel.push_back(0.0f);
-        o.lane.push_back(net.lane(libsumo::Person::getLaneID(id)));
-        o.leader.push_back(-1);
-        o.leader_gap.push_back(0.0f);
-        o.flags.push_back(0);
-        o.route_index.push_back(0);
-      }
+      step.leaders(ids);
+      step.persons(rs);
       std::string states;
       for (const auto& t : net.tls) states += libsumo::TrafficLight::getRedYellowGreenState(t);
       rec.signal_states.push_back(std::move(states));
