@@ -298,22 +298,183 @@ StepResult optimisation_step(const TrainConfig& cfg, const model::ModelConfig& m
   return out;
 }
 
+// A peer that dies makes the collectives time out with an error naming the rank, instead of
+// hanging (validation runs on rank 0 while the others wait).
+DistributedContext start_distributed(const TrainHooks& hooks) {
+  if (!(hooks.dist_timeout_s > 0.0))
+    throw ConfigError("settings", "dist_timeout_s", "must be a positive number of seconds");
+  const std::chrono::milliseconds timeout(static_cast<std::int64_t>(hooks.dist_timeout_s * 1000.0));
+  return DistributedContext::from_environment(timeout);
+}
+
+// The run's optimiser steps: every epoch's batches, or cfg.max_steps when fewer.
+std::int64_t total_steps_for(const TrainConfig& cfg, std::size_t n_train) {
+  const std::size_t per_epoch = n_train / static_cast<std::size_t>(cfg.batch_size);
+  if (per_epoch == 0) {
+    throw DataError(
+        cfg.data, "",
+        fmt::format("{} samples are fewer than one batch of {}", n_train, cfg.batch_size));
+  }
+  const auto all = static_cast<std::int64_t>(per_epoch) * cfg.epochs;
+  return cfg.max_steps > 0 ? std::min<std::int64_t>(cfg.max_steps, all) : all;
+}
+
+// metrics.jsonl, written by rank 0 only.
+class MetricsLog {
+ public:
+  MetricsLog(const fs::path& path, bool main) : main_(main) {
+    if (main_) out_.open(path, std::ios::app);
+  }
+  void operator()(const json& j) {
+    if (!main_) return;
+    out_ << j.dump() << '\n';
+    out_.flush();
+  }
+
+ private:
+  bool main_;
+  std::ofstream out_;
+};
+
+// What the optimisation loop works on.
+struct Loop {
+  const TrainConfig& cfg;
+  const model::ModelConfig& mcfg;
+  const model::Normalization& norm;
+  model::DiffusionPlanner& net;
+  ModelEma* ema;
+  torch::optim::AdamW& opt;
+  at::Generator& drop_gen;
+  DistributedContext& dist;
+  const torch::Device& device;
+  const fs::path& run;
+  RunState& st;
+  MetricsLog& log;
+  ProgressLine& progress;
+  TrainResult& result;
+  const TrainHooks& hooks;
+  std::chrono::steady_clock::time_point t_start;
+  std::int64_t total_steps;
+};
+
+// Writes the training state and model.dpt on every rank's barrier. The state last written
+// (epoch, batch, step) is not written again: the end of the last epoch and the end of the run
+// are the same state, written once.
+class Checkpointer {
+ public:
+  explicit Checkpointer(const Loop& loop) : loop_(loop) {}
+  void operator()() {
+    const RunState& st = loop_.st;
+    const std::array<std::int64_t, 3> now{st.epoch, static_cast<std::int64_t>(st.batch_in_epoch),
+                                          st.step};
+    if (now == saved_) return;
+    saved_ = now;
+    loop_.dist.barrier();
+    if (loop_.dist.is_main()) {
+      save_state(loop_.run / "checkpoints" / "state.pt", st, loop_.net, loop_.ema, loop_.opt,
+                 loop_.drop_gen);
+      save_model(loop_.run / "model.dpt", loop_.cfg, loop_.mcfg, loop_.norm, loop_.net, loop_.ema,
+                 st);
+    }
+    loop_.dist.barrier();
+  }
+
+ private:
+  const Loop& loop_;
+  std::array<std::int64_t, 3> saved_{-1, -1, -1};
+};
+
+// The losses and samples since the last metrics line.
+struct LossWindow {
+  double loss = 0.0;
+  std::int64_t steps = 0;
+  std::size_t samples = 0;
+  std::chrono::steady_clock::time_point start = std::chrono::steady_clock::now();
+
+  double samples_per_second() const {
+    const double s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    return s > 0 ? static_cast<double>(samples) / s : 0.0;
+  }
+  void reset() {
+    loss = 0.0;
+    steps = 0;
+    samples = 0;
+    start = std::chrono::steady_clock::now();
+  }
+};
+
+// One epoch's batches (from where a resumed run stopped); returns whether the run ends here
+// (the last step, or a hook asking to stop).
+bool train_batches(Loop& c, Checkpointer& checkpoint, LossWindow& window, DataLoader& loader,
+                   double lr) {
+  RunState& st = c.st;
+  while (auto batch = loader.next()) {
+    const StepResult step = optimisation_step(c.cfg, c.mcfg, c.norm, c.net, c.ema, c.opt, c.dist,
+                                              c.device, *batch, st.epoch);
+    const auto& terms = step.terms;
+    ++st.step;
+    ++st.batch_in_epoch;
+    const auto loss = terms.loss.item<double>();
+    if (!std::isfinite(loss))
+      throw Error(fmt::format("training diverged: loss {} at step {}", loss, st.step));
+    window.loss += loss;
+    ++window.steps;
+    window.samples += static_cast<std::size_t>(c.cfg.batch_size);
+    c.result.last_loss = loss;
+    const double rate = window.samples_per_second();
+    c.progress.advance(1, fmt::format("epoch {} loss {:.4f} {:.1f} samples/s lr {:.2e}", st.epoch,
+                                      loss, rate, lr));
+    if (st.step % c.cfg.log_every == 0) {
+      const double mean_loss = c.dist.average(window.loss / static_cast<double>(window.steps));
+      c.log({{"step", st.step},
+             {"epoch", st.epoch},
+             {"loss", mean_loss},
+             {"ego_loss", terms.ego_planning_loss.item<double>()},
+             {"neighbor_loss", terms.neighbor_prediction_loss.item<double>()},
+             {"grad_norm", step.grad_norm},
+             {"lr", lr},
+             {"samples_per_s", rate},
+             {"elapsed_s",
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - c.t_start).count()}});
+      c.result.samples_per_second = rate;
+      window.reset();
+    }
+    if (st.step % c.cfg.checkpoint_every == 0) checkpoint();
+    const bool hook_stops = c.hooks.on_step && !c.hooks.on_step(st.step, loss);
+    if (st.step >= c.total_steps || hook_stops) return true;
+  }
+  return false;
+}
+
+// The end of an epoch: the validation loss with the EMA weights and fixed noise, logged, and a
+// checkpoint.
+void end_epoch(Loop& c, Checkpointer& checkpoint, const TrainData& data, double lr) {
+  double val_loss = std::nan("");
+  if (data.val && c.dist.is_main()) {
+    val_loss = validation_loss(c.cfg, c.mcfg, c.norm, c.net, c.ema, data.val, c.device);
+    c.result.last_val_loss = val_loss;
+  }
+  c.log({{"event", "epoch"},
+         {"step", c.st.step},
+         {"epoch", c.st.epoch},
+         {"val_loss", std::isfinite(val_loss) ? json(val_loss) : json(nullptr)},
+         {"lr", lr}});
+  ++c.st.epoch;
+  c.st.batch_in_epoch = 0;
+  c.result.epochs_completed = c.st.epoch;
+  checkpoint();
+}
+
 }  // namespace
 
 TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const TrainHooks& hooks) {
   cfg.validate();
   const auto t_start = std::chrono::steady_clock::now();
-  // A peer that dies makes the collectives time out with an error naming the rank, instead of
-  // hanging (validation runs on rank 0 while the others wait).
-  if (!(hooks.dist_timeout_s > 0.0))
-    throw ConfigError("settings", "dist_timeout_s", "must be a positive number of seconds");
-  const std::chrono::milliseconds timeout(static_cast<std::int64_t>(hooks.dist_timeout_s * 1000.0));
-  DistributedContext dist = DistributedContext::from_environment(timeout);
+  DistributedContext dist = start_distributed(hooks);
   const torch::Device device(cfg.device);
   torch::set_num_threads(cfg.threads);
   detail::install_caching_cpu_allocator();
-  const fs::path state_path = run / "checkpoints" / "state.pt";
-  const fs::path config_path = run / "config.json";
   const fs::path metrics_path = run / "metrics.jsonl";
   if (dist.is_main()) prepare_run_dir(cfg, run, resume);
   dist.barrier();
@@ -333,37 +494,18 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
   torch::optim::AdamW opt(net->parameters(),
                           torch::optim::AdamWOptions(cfg.lr).weight_decay(cfg.weight_decay));
   RunState st;
-  if (resume) st = load_state(state_path, net, ema.get(), opt, drop_gen);
+  if (resume) st = load_state(run / "checkpoints" / "state.pt", net, ema.get(), opt, drop_gen);
   if (dist.is_main() && resume) truncate_metrics(metrics_path, st.step);
 
   const TrainData data = open_data(cfg, dist.is_main() && !hooks.quiet);
-  const auto& train_source = data.train;
-  const auto& val_source = data.val;
-  const std::size_t n_train = data.n_train;
-  const std::size_t per_epoch = n_train / static_cast<std::size_t>(cfg.batch_size);
-  if (per_epoch == 0) {
-    throw DataError(
-        cfg.data, "",
-        fmt::format("{} samples are fewer than one batch of {}", n_train, cfg.batch_size));
-  }
-  const std::int64_t total_steps =
-      cfg.max_steps > 0
-          ? std::min<std::int64_t>(cfg.max_steps, static_cast<std::int64_t>(per_epoch) * cfg.epochs)
-          : static_cast<std::int64_t>(per_epoch) * cfg.epochs;
+  const std::int64_t total_steps = total_steps_for(cfg, data.n_train);
   const WarmupSchedule schedule{cfg.lr, cfg.warmup_epochs};
-
-  std::ofstream metrics;
-  if (dist.is_main()) metrics.open(metrics_path, std::ios::app);
-  auto log = [&](const json& j) {
-    if (!dist.is_main()) return;
-    metrics << j.dump() << '\n';
-    metrics.flush();
-  };
+  MetricsLog log(metrics_path, dist.is_main());
   if (dist.is_main() && !resume) {
     log({{"event", "start"},
          {"step", 0},
-         {"train_samples", n_train},
-         {"batches_per_epoch", per_epoch},
+         {"train_samples", data.n_train},
+         {"batches_per_epoch", data.n_train / static_cast<std::size_t>(cfg.batch_size)},
          {"parameters", net->parameter_count()},
          {"world_size", dist.world_size()}});
   }
@@ -372,94 +514,21 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
   progress.set_quiet(hooks.quiet || !dist.is_main());
   progress.skip(static_cast<std::size_t>(st.step));
   TrainResult result;
-  // The state last written (epoch, batch, step): the end of the last epoch and the end of the
-  // run are the same state, written once.
-  std::array<std::int64_t, 3> saved{-1, -1, -1};
-  auto checkpoint = [&]() {
-    const std::array<std::int64_t, 3> now{st.epoch, static_cast<std::int64_t>(st.batch_in_epoch),
-                                          st.step};
-    if (now == saved) return;
-    saved = now;
-    dist.barrier();
-    if (dist.is_main()) {
-      save_state(state_path, st, net, ema.get(), opt, drop_gen);
-      save_model(run / "model.dpt", cfg, mcfg, norm, net, ema.get(), st);
-    }
-    dist.barrier();
-  };
-
-  double window_loss = 0.0;
-  std::int64_t window_steps = 0;
-  std::size_t window_samples = 0;
-  auto window_start = std::chrono::steady_clock::now();
+  Loop loop{cfg, mcfg,     norm,   net,    ema.get(), opt,   drop_gen,   dist,       device,
+            run, st,       log,    progress, result,  hooks, t_start,    total_steps};
+  Checkpointer checkpoint(loop);
+  LossWindow window;
   bool stop = st.step >= total_steps;
   while (!stop && st.epoch < cfg.epochs) {
     const double lr = schedule.at_epoch(st.epoch);
     for (auto& group : opt.param_groups())
       static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
-    DataLoader loader(train_source, epoch_order(n_train, cfg.seed, st.epoch),
+    DataLoader loader(data.train, epoch_order(data.n_train, cfg.seed, st.epoch),
                       static_cast<std::size_t>(cfg.batch_size), cfg.workers, dist.rank(),
                       dist.world_size(), st.batch_in_epoch);
-    while (auto batch = loader.next()) {
-      const StepResult step =
-          optimisation_step(cfg, mcfg, norm, net, ema.get(), opt, dist, device, *batch, st.epoch);
-      const auto& terms = step.terms;
-      const double grad_norm = step.grad_norm;
-      ++st.step;
-      ++st.batch_in_epoch;
-      const auto loss = terms.loss.item<double>();
-      if (!std::isfinite(loss))
-        throw Error(fmt::format("training diverged: loss {} at step {}", loss, st.step));
-      window_loss += loss;
-      ++window_steps;
-      window_samples += static_cast<std::size_t>(cfg.batch_size);
-      result.last_loss = loss;
-      const double since =
-          std::chrono::duration<double>(std::chrono::steady_clock::now() - window_start).count();
-      const double rate = since > 0 ? static_cast<double>(window_samples) / since : 0.0;
-      progress.advance(1, fmt::format("epoch {} loss {:.4f} {:.1f} samples/s lr {:.2e}", st.epoch,
-                                      loss, rate, lr));
-      if (st.step % cfg.log_every == 0) {
-        const double mean_loss = dist.average(window_loss / static_cast<double>(window_steps));
-        log({{"step", st.step},
-             {"epoch", st.epoch},
-             {"loss", mean_loss},
-             {"ego_loss", terms.ego_planning_loss.item<double>()},
-             {"neighbor_loss", terms.neighbor_prediction_loss.item<double>()},
-             {"grad_norm", grad_norm},
-             {"lr", lr},
-             {"samples_per_s", rate},
-             {"elapsed_s",
-              std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count()}});
-        result.samples_per_second = rate;
-        window_loss = 0.0;
-        window_steps = 0;
-        window_samples = 0;
-        window_start = std::chrono::steady_clock::now();
-      }
-      if (st.step % cfg.checkpoint_every == 0) checkpoint();
-      const bool hook_stops = hooks.on_step && !hooks.on_step(st.step, loss);
-      if (st.step >= total_steps || hook_stops) {
-        stop = true;
-        break;
-      }
-    }
+    stop = train_batches(loop, checkpoint, window, loader, lr);
     if (stop && st.batch_in_epoch < loader.num_batches()) break;
-    // End of an epoch: validation loss with the EMA weights, fixed noise.
-    double val_loss = std::nan("");
-    if (val_source && dist.is_main()) {
-      val_loss = validation_loss(cfg, mcfg, norm, net, ema.get(), val_source, device);
-      result.last_val_loss = val_loss;
-    }
-    log({{"event", "epoch"},
-         {"step", st.step},
-         {"epoch", st.epoch},
-         {"val_loss", std::isfinite(val_loss) ? json(val_loss) : json(nullptr)},
-         {"lr", lr}});
-    ++st.epoch;
-    st.batch_in_epoch = 0;
-    result.epochs_completed = st.epoch;
-    checkpoint();
+    end_epoch(loop, checkpoint, data, lr);
   }
   checkpoint();
   progress.finish();
