@@ -200,46 +200,41 @@ void TrainBenchOptions::validate() const {
   if (profile_steps < 1) throw ConfigError("bench train", "profile_steps", "must be >= 1");
 }
 
-TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions& options) {
-  config.validate();
-  options.validate();
-  torch::set_num_threads(options.threads);
-  detail::install_caching_cpu_allocator();
-  const model::ModelConfig mcfg = detail::model_config(config);
-  // Ranks started by `--nproc` (or any launcher) share the global batch.
-  DistributedContext dist = DistributedContext::from_environment(std::chrono::minutes(2));
-  const std::int64_t global_b = options.batch_size > 0 ? options.batch_size : config.batch_size;
-  if (global_b % dist.world_size() != 0)
-    throw ConfigError("bench train", "batch_size",
-                      fmt::format("{} does not split over {} ranks", global_b, dist.world_size()));
-  const std::int64_t b = global_b / dist.world_size();
-  const model::Normalization norm = model::Normalization::official();
-  const torch::Device device(torch::kCPU);
-  at::Generator gen = model::make_generator(options.seed);
+namespace {
 
-  model::DiffusionPlanner net(mcfg, options.seed);
-  // Non-zero adaLN and output layers, so that the backward pass does the work of a trained model.
-  {
-    torch::NoGradGuard no_grad;
-    for (auto& p : net->parameters()) {
-      if (p.abs().sum().item<double>() == 0.0) p.normal_(0.0, 0.02, gen);
-    }
+// A freshly initialised network whose zero-initialised parameters (adaLN and output layers) are
+// drawn too, so that the backward pass does the work of a trained model.
+model::DiffusionPlanner bench_network(const model::ModelConfig& mcfg, std::uint64_t seed,
+                                      at::Generator& gen) {
+  model::DiffusionPlanner net(mcfg, seed);
+  torch::NoGradGuard no_grad;
+  for (auto& p : net->parameters()) {
+    if (p.abs().sum().item<double>() == 0.0) p.normal_(0.0, 0.02, gen);
   }
-  net->train();
-  net->set_dropout_generator(model::make_generator(options.seed + 1));
-  ModelEma ema(*net, config.ema_decay);
-  torch::optim::AdamW opt(net->parameters(),
-                          torch::optim::AdamWOptions(config.lr).weight_decay(config.weight_decay));
-  const TensorMap batch = synthetic_batch(mcfg, b, gen);
-  std::vector<std::size_t> ids(static_cast<std::size_t>(b));
-  std::iota(ids.begin(), ids.end(), static_cast<std::size_t>(dist.rank() * b));
-  if (dist.distributed()) dist.broadcast(net->parameters());
+  return net;
+}
 
-  struct StepTimes {
-    double step = 0, data = 0, forward = 0, backward = 0, allreduce = 0, clip = 0, adamw = 0,
-           ema = 0;
-  };
-  auto one_step = [&](int it) {
+// One step's phases, in milliseconds.
+struct StepTimes {
+  double step = 0, data = 0, forward = 0, backward = 0, allreduce = 0, clip = 0, adamw = 0,
+         ema = 0;
+};
+
+// The training step on the synthetic batch, phase by phase.
+struct BenchStep {
+  const TrainConfig& config;
+  const TrainBenchOptions& options;
+  const model::ModelConfig& mcfg;
+  const model::Normalization& norm;
+  const torch::Device& device;
+  model::DiffusionPlanner& net;
+  ModelEma& ema;
+  torch::optim::AdamW& opt;
+  DistributedContext& dist;
+  const TensorMap& batch;
+  const std::vector<std::size_t>& ids;
+
+  StepTimes operator()(int it) {
     StepTimes st;
     const auto t0 = Clock::now();
     TensorMap raw;
@@ -274,23 +269,126 @@ TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions&
     st.ema = ms_since(t);
     st.step = ms_since(t0);
     return st;
-  };
+  }
+};
 
+// One phase (or a sum of phases) over the timed steps.
+std::vector<double> column(const std::vector<StepTimes>& times,
+                           const std::function<double(const StepTimes&)>& of) {
+  std::vector<double> v;
+  v.reserve(times.size());
+  for (const auto& st : times) v.push_back(of(st));
+  return v;
+}
+
+double median_of(const std::vector<StepTimes>& times, double StepTimes::*field) {
+  return quantile(column(times, [field](const StepTimes& st) { return st.*field; }), 0.5);
+}
+
+// The step's medians (and p90) into r.
+void summarise_times(const std::vector<StepTimes>& times, std::int64_t global_b,
+                     TrainBenchResult& r) {
+  const std::vector<double> step_ms = column(times, [](const StepTimes& st) { return st.step; });
+  r.median_step_ms = quantile(step_ms, 0.5);
+  r.p90_step_ms = quantile(step_ms, 0.9);
+  r.samples_per_s = static_cast<double>(global_b) / (r.median_step_ms * 1e-3);
+  r.allreduce_ms = median_of(times, &StepTimes::allreduce);
+  r.forward_ms = median_of(times, &StepTimes::forward);
+  r.backward_ms = median_of(times, &StepTimes::backward);
+  r.optimizer_ms = quantile(
+      column(times, [](const StepTimes& st) { return st.clip + st.adamw + st.ema; }), 0.5);
+  r.data_ms = median_of(times, &StepTimes::data);
+}
+
+// The GEMM ceiling. Training computes every slot, padded or not (no skipping): one encoder pass
+// and one DiT evaluation per sample; the backward pass costs about twice the forward. Every rank
+// measures its core's GEMM rate at once (they share the memory system); the ceiling is their
+// sum.
+void set_ceiling(const model::ModelConfig& mcfg, std::int64_t global_b, DistributedContext& dist,
+                 TrainBenchResult& r) {
+  model::SceneCounts all;
+  all.agents = mcfg.agent_num;
+  all.statics = mcfg.static_objects_num;
+  all.lanes = mcfg.lane_num;
+  all.neighbors = mcfg.predicted_neighbor_num;
+  const model::PlanFlops f = model::plan_flops(mcfg, all, 1, 1, false);
+  r.step_flops = 3.0 * f.total() * static_cast<double>(global_b);
+  if (dist.distributed()) dist.barrier();
+  r.gemm_gflops = model::blas_gemm_rate().wall_gflops;
+  if (dist.distributed()) r.gemm_gflops = dist.average(r.gemm_gflops) * dist.world_size();
+  r.floor_ms = r.step_flops / (r.gemm_gflops * 1e9) * 1e3;
+  r.ceiling_samples_per_s = static_cast<double>(global_b) / (r.floor_ms * 1e-3);
+}
+
+// --profile: the phases, the scopes and backward nodes, and the operators of further steps.
+void profile_steps(BenchStep& one_step, const TrainBenchOptions& options,
+                   const std::vector<StepTimes>& times, TrainProfile& pr) {
+  pr.phases = {{"data", median_of(times, &StepTimes::data), 1},
+               {"forward (model + loss)", median_of(times, &StepTimes::forward), 1},
+               {"backward", median_of(times, &StepTimes::backward), 1},
+               {"all-reduce", median_of(times, &StepTimes::allreduce), 1},
+               {"clip", median_of(times, &StepTimes::clip), 1},
+               {"AdamW", median_of(times, &StepTimes::adamw), 1},
+               {"EMA", median_of(times, &StepTimes::ema), 1}};
+  const int first = options.warmup + options.steps;
+  const std::string node_prefix = "autograd::engine::evaluate_function: ";
+  std::map<std::string, Acc> scopes, nodes;
+  for (const auto& [name, a] : time_scopes([&] {
+         for (int i = 0; i < options.profile_steps; ++i) (void)one_step(first + i);
+       })) {
+    if (starts_with(name, "dplan/")) {
+      scopes[name] = a;
+    } else {
+      nodes[starts_with(name, node_prefix.c_str()) ? name.substr(node_prefix.size()) : name] = a;
+    }
+  }
+  pr.scopes = table(scopes, options.profile_steps, 64);
+  pr.backward_nodes = table(nodes, options.profile_steps, 20);
+  double total_ms = 0.0;
+  const auto events = record_events([&] {
+    for (int i = 0; i < options.profile_steps; ++i)
+      total_ms += one_step(first + options.profile_steps + i).step;
+  });
+  summarise_ops(events, options.profile_steps, pr);
+  pr.profiled_step_ms = total_ms / options.profile_steps;
+}
+
+}  // namespace
+
+TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions& options) {
+  config.validate();
+  options.validate();
+  torch::set_num_threads(options.threads);
+  detail::install_caching_cpu_allocator();
+  const model::ModelConfig mcfg = detail::model_config(config);
+  // Ranks started by `--nproc` (or any launcher) share the global batch.
+  DistributedContext dist = DistributedContext::from_environment(std::chrono::minutes(2));
+  const std::int64_t global_b = options.batch_size > 0 ? options.batch_size : config.batch_size;
+  if (global_b % dist.world_size() != 0)
+    throw ConfigError("bench train", "batch_size",
+                      fmt::format("{} does not split over {} ranks", global_b, dist.world_size()));
+  const std::int64_t b = global_b / dist.world_size();
+  const model::Normalization norm = model::Normalization::official();
+  const torch::Device device(torch::kCPU);
+  at::Generator gen = model::make_generator(options.seed);
+
+  model::DiffusionPlanner net = bench_network(mcfg, options.seed, gen);
+  net->train();
+  net->set_dropout_generator(model::make_generator(options.seed + 1));
+  ModelEma ema(*net, config.ema_decay);
+  torch::optim::AdamW opt(net->parameters(),
+                          torch::optim::AdamWOptions(config.lr).weight_decay(config.weight_decay));
+  const TensorMap batch = synthetic_batch(mcfg, b, gen);
+  std::vector<std::size_t> ids(static_cast<std::size_t>(b));
+  std::iota(ids.begin(), ids.end(), static_cast<std::size_t>(dist.rank() * b));
+  if (dist.distributed()) dist.broadcast(net->parameters());
+
+  BenchStep one_step{config, options, mcfg, norm, device, net, ema, opt, dist, batch, ids};
   std::vector<StepTimes> times;
   for (int it = 0; it < options.warmup + options.steps; ++it) {
     const StepTimes st = one_step(it);
     if (it >= options.warmup) times.push_back(st);
   }
-  // One phase (or a sum of phases) over the timed steps.
-  auto column = [&](const std::function<double(const StepTimes&)>& of) {
-    std::vector<double> v;
-    v.reserve(times.size());
-    for (const auto& st : times) v.push_back(of(st));
-    return v;
-  };
-  auto median_of = [&](double StepTimes::*field) {
-    return quantile(column([field](const StepTimes& st) { return st.*field; }), 0.5);
-  };
   TrainBenchResult r;
   r.config = config.name;
   r.model = mcfg.name;
@@ -300,63 +398,9 @@ TrainBenchResult bench_train(const TrainConfig& config, const TrainBenchOptions&
   r.rank = dist.rank();
   r.threads = options.threads;
   r.steps = options.steps;
-  const std::vector<double> step_ms = column([](const StepTimes& st) { return st.step; });
-  r.median_step_ms = quantile(step_ms, 0.5);
-  r.p90_step_ms = quantile(step_ms, 0.9);
-  r.samples_per_s = static_cast<double>(global_b) / (r.median_step_ms * 1e-3);
-  r.allreduce_ms = median_of(&StepTimes::allreduce);
-  r.forward_ms = median_of(&StepTimes::forward);
-  r.backward_ms = median_of(&StepTimes::backward);
-  r.optimizer_ms =
-      quantile(column([](const StepTimes& st) { return st.clip + st.adamw + st.ema; }), 0.5);
-  r.data_ms = median_of(&StepTimes::data);
-  // Training computes every slot, padded or not (no skipping): one encoder pass and one DiT
-  // evaluation per sample; the backward pass costs about twice the forward.
-  model::SceneCounts all;
-  all.agents = mcfg.agent_num;
-  all.statics = mcfg.static_objects_num;
-  all.lanes = mcfg.lane_num;
-  all.neighbors = mcfg.predicted_neighbor_num;
-  const model::PlanFlops f = model::plan_flops(mcfg, all, 1, 1, false);
-  r.step_flops = 3.0 * f.total() * static_cast<double>(global_b);
-  // Every rank measures its core's GEMM rate at once (they share the memory system); the
-  // ceiling is their sum.
-  if (dist.distributed()) dist.barrier();
-  r.gemm_gflops = model::blas_gemm_rate().wall_gflops;
-  if (dist.distributed()) r.gemm_gflops = dist.average(r.gemm_gflops) * dist.world_size();
-  r.floor_ms = r.step_flops / (r.gemm_gflops * 1e9) * 1e3;
-  r.ceiling_samples_per_s = static_cast<double>(global_b) / (r.floor_ms * 1e-3);
-  if (options.profile) {
-    TrainProfile& pr = r.profile;
-    pr.phases = {{"data", median_of(&StepTimes::data), 1},
-                 {"forward (model + loss)", median_of(&StepTimes::forward), 1},
-                 {"backward", median_of(&StepTimes::backward), 1},
-                 {"all-reduce", median_of(&StepTimes::allreduce), 1},
-                 {"clip", median_of(&StepTimes::clip), 1},
-                 {"AdamW", median_of(&StepTimes::adamw), 1},
-                 {"EMA", median_of(&StepTimes::ema), 1}};
-    const int first = options.warmup + options.steps;
-    const std::string node_prefix = "autograd::engine::evaluate_function: ";
-    std::map<std::string, Acc> scopes, nodes;
-    for (const auto& [name, a] : time_scopes([&] {
-           for (int i = 0; i < options.profile_steps; ++i) (void)one_step(first + i);
-         })) {
-      if (starts_with(name, "dplan/")) {
-        scopes[name] = a;
-      } else {
-        nodes[starts_with(name, node_prefix.c_str()) ? name.substr(node_prefix.size()) : name] = a;
-      }
-    }
-    pr.scopes = table(scopes, options.profile_steps, 64);
-    pr.backward_nodes = table(nodes, options.profile_steps, 20);
-    double total_ms = 0.0;
-    const auto events = record_events([&] {
-      for (int i = 0; i < options.profile_steps; ++i)
-        total_ms += one_step(first + options.profile_steps + i).step;
-    });
-    summarise_ops(events, options.profile_steps, pr);
-    pr.profiled_step_ms = total_ms / options.profile_steps;
-  }
+  summarise_times(times, global_b, r);
+  set_ceiling(mcfg, global_b, dist, r);
+  if (options.profile) profile_steps(one_step, options, times, r.profile);
   return r;
 }
 
