@@ -26,23 +26,16 @@ struct AggregateCliOptions {
   std::string modes;
 };
 
-template <typename T>
-std::vector<T> split_list(const std::string& s, const char* field) {
-  std::vector<T> out;
-  std::stringstream ss(s);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    if (item.empty()) continue;
-    if constexpr (std::is_same_v<T, double>) {
-      try {
-        std::size_t used = 0;
-        out.push_back(std::stod(item, &used));
-        if (used != item.size()) throw std::invalid_argument(item);
-      } catch (const std::exception&) {
-        throw ConfigError("command line", field, "'" + item + "' is not a number");
-      }
-    } else {
-      out.push_back(item);
+// A comma-separated list of numbers; an item that is not one throws naming `field`.
+std::vector<double> split_numbers(const std::string& s, const char* field) {
+  std::vector<double> out;
+  for (const std::string& item : split_commas(s)) {
+    try {
+      std::size_t used = 0;
+      out.push_back(std::stod(item, &used));
+      if (used != item.size()) throw std::invalid_argument(item);
+    } catch (const std::exception&) {
+      throw ConfigError("command line", field, "'" + item + "' is not a number");
     }
   }
   return out;
@@ -69,8 +62,8 @@ int run_aggregate(const AggregateCliOptions& o, CLI::App* cmd) {
   if (given("--output-normalization")) cfg.output_normalization = o.cfg.output_normalization;
   if (given("--learner")) cfg.learner = o.cfg.learner;
   if (given("--rounds")) cfg.rounds = o.cfg.rounds;
-  if (given("--betas")) cfg.betas = split_list<double>(o.betas, "--betas");
-  if (given("--modes")) cfg.modes = split_list<std::string>(o.modes, "--modes");
+  if (given("--betas")) cfg.betas = split_numbers(o.betas, "--betas");
+  if (given("--modes")) cfg.modes = split_commas(o.modes);
   if (given("--scenarios-per-round")) cfg.scenarios_per_round = o.cfg.scenarios_per_round;
   if (given("--perturbed-share")) cfg.perturbed_share = o.cfg.perturbed_share;
   if (given("--failure-weight")) cfg.failure_weight = o.cfg.failure_weight;

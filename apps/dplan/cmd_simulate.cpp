@@ -38,16 +38,6 @@ struct SimulateOptions {
   std::vector<std::string> merge;  // shard run directories
 };
 
-std::vector<std::string> split_ids(const std::string& s) {
-  std::vector<std::string> out;
-  std::stringstream ss(s);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    if (!item.empty()) out.push_back(item);
-  }
-  return out;
-}
-
 int run_simulate(const SimulateOptions& opt) {
   if (!opt.merge.empty()) {
     if (!opt.store.empty() || !opt.planner.empty())
@@ -65,7 +55,7 @@ int run_simulate(const SimulateOptions& opt) {
   runner::Selection sel;
   sel.split = opt.split;
   sel.tag = opt.tag;
-  sel.ids = split_ids(opt.scenarios);
+  sel.ids = split_commas(opt.scenarios);
   sel.limit = opt.limit;
   if (!opt.shard.empty()) {
     sel.shard = runner::parse_shard(opt.shard, "--shard");

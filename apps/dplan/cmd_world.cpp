@@ -42,21 +42,11 @@ struct WorldCheckOptions {
   bool json = false;
 };
 
-std::vector<std::string> split_list(const std::string& s) {
-  std::vector<std::string> out;
-  std::stringstream ss(s);
-  std::string item;
-  while (std::getline(ss, item, ',')) {
-    if (!item.empty()) out.push_back(item);
-  }
-  return out;
-}
-
 int run_build(const WorldBuildOptions& opt) {
   world::BuildOptions b;
   b.seed = opt.seed;
   b.jobs = opt.jobs;
-  b.splits = split_list(opt.splits);
+  b.splits = split_commas(opt.splits);
   b.temp_dir = opt.temp_dir;
   b.replace = opt.replace;
   b.quiet = opt.quiet || opt.json;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstdlib>
+#include <sstream>
 #include <utility>
 #include <vector>
 
@@ -31,6 +32,16 @@ std::vector<std::string>& command_line_store() {
 void set_command_line(int argc, char** argv) { command_line_store().assign(argv, argv + argc); }
 
 const std::vector<std::string>& command_line() { return command_line_store(); }
+
+std::vector<std::string> split_commas(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    if (!item.empty()) out.push_back(item);
+  }
+  return out;
+}
 
 void register_all_commands(CLI::App& app, Action& action) {
   auto r = registry();

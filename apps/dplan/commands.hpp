@@ -40,6 +40,9 @@ void register_all_commands(CLI::App& app, Action& action);
 void set_command_line(int argc, char** argv);
 const std::vector<std::string>& command_line();
 
+/// The non-empty items of a comma-separated list ("a,,b" -> a, b).
+std::vector<std::string> split_commas(const std::string& s);
+
 /// Printed by `dplan --version`.
 std::string version_text();
 

@@ -190,38 +190,54 @@ TrackerCommand LqrTracker::track(const EgoDynamicState& state, const Trajectory&
   const double heading_error = geometry::angle_diff(state.rear_axle.heading, th);
   const double v0 = state.v_lon;
 
+  return lqr_command(config_, vehicle_.wheelbase_m, v0, v_ref,
+                     {lateral_error, heading_error, state.steering_angle}, kappa,
+                     LqrNumerics::kNuplan);
+}
+
+TrackerCommand lqr_command(const LqrTrackerConfig& config, double wheelbase_m, double v0,
+                           double v_ref, const LqrErrors& errors, const std::vector<double>& kappa,
+                           LqrNumerics numerics) {
+  const bool nuplan = numerics == LqrNumerics::kNuplan;
+  const double dt = config.discretization_time_s;
+  const int horizon = config.tracking_horizon;
   TrackerCommand cmd;
-  if (v_ref <= config_.stopping_velocity_mps && v0 <= config_.stopping_velocity_mps) {
-    cmd.accel = -config_.stopping_proportional_gain * (v0 - v_ref);
+  if (v_ref <= config.stopping_velocity_mps && v0 <= config.stopping_velocity_mps) {
+    cmd.accel = -config.stopping_proportional_gain * (v0 - v_ref);
     cmd.steering_rate = 0.0;
     return cmd;
   }
   // Longitudinal: one-step LQR with A = 1, B = horizon * dt.
   const double b_lon = horizon * dt;
-  cmd.accel = -(b_lon * config_.q_longitudinal) /
-              (b_lon * config_.q_longitudinal * b_lon + config_.r_longitudinal) * (v0 - v_ref);
+  const double lon_denominator = b_lon * config.q_longitudinal * b_lon + config.r_longitudinal;
+  cmd.accel = nuplan ? -(b_lon * config.q_longitudinal) / lon_denominator * (v0 - v_ref)
+                     : -1.0 / lon_denominator * b_lon * config.q_longitudinal * (v0 - v_ref);
   // Lateral: compose the horizon's linearised error dynamics, then one-step LQR.
   Eigen::Matrix3d a_acc = Eigen::Matrix3d::Identity();
   Eigen::Vector3d b_acc = Eigen::Vector3d::Zero();
   Eigen::Vector3d g_acc = Eigen::Vector3d::Zero();
   const Eigen::Vector3d b_in(0.0, 0.0, dt);
+  double v_sum = v0;  // tuplan: v0 + cumsum(a dt)
   for (int k = 0; k < horizon; ++k) {
-    const double v = v0 + cmd.accel * k * dt;
+    const double v = nuplan ? v0 + cmd.accel * k * dt : v_sum;
     Eigen::Matrix3d ak = Eigen::Matrix3d::Identity();
     ak(0, 1) = v * dt;
-    ak(1, 2) = v * dt / vehicle_.wheelbase_m;
+    ak(1, 2) = v * dt / wheelbase_m;
     const Eigen::Vector3d gk(0.0, -v * kappa[static_cast<std::size_t>(k)] * dt, 0.0);
     a_acc = ak * a_acc;
     b_acc = ak * b_acc + b_in;
     g_acc = ak * g_acc + gk;
+    v_sum += cmd.accel * dt;
   }
-  const Eigen::Vector3d x0(lateral_error, heading_error, state.steering_angle);
+  const Eigen::Vector3d x0(errors.lateral, errors.heading, errors.steering);
   Eigen::Vector3d e = a_acc * x0 + g_acc;
-  e(1) = geometry::wrap_angle(e(1));
-  e(2) = geometry::wrap_angle(e(2));
-  const Eigen::Vector3d q(config_.q_lateral_error, config_.q_heading_error, config_.q_steering);
+  for (int i : {1, 2}) {
+    e(i) = nuplan ? geometry::wrap_angle(e(i)) : std::atan2(std::sin(e(i)), std::cos(e(i)));
+  }
+  const Eigen::Vector3d q(config.q_lateral_error, config.q_heading_error, config.q_steering);
   const double btqb = b_acc.dot(q.cwiseProduct(b_acc));
-  cmd.steering_rate = -(b_acc.dot(q.cwiseProduct(e))) / (btqb + config_.r_lateral);
+  cmd.steering_rate = nuplan ? -(b_acc.dot(q.cwiseProduct(e))) / (btqb + config.r_lateral)
+                             : -1.0 / (btqb + config.r_lateral) * b_acc.dot(q.cwiseProduct(e));
   return cmd;
 }
 

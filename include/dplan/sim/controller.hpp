@@ -43,6 +43,27 @@ struct TrackerCommand {
   double steering_rate = 0.0;
 };
 
+/// The tracking errors at the current time: lateral (m), heading (rad) and steering angle (rad).
+struct LqrErrors {
+  double lateral = 0.0;
+  double heading = 0.0;
+  double steering = 0.0;
+};
+
+/// Whose floating-point evaluation order lqr_command follows. The algorithm is one; nuPlan's
+/// LQRTracker and tuplan's batched copy (PDM's proposal simulator) round differently in the last
+/// bits (velocity v0 + a k dt against a running sum, wrap by fmod against atan2(sin, cos), the
+/// gain's division order), and each caller keeps its reference's bits.
+enum class LqrNumerics { kNuplan, kTuplan };
+
+/// nuPlan's one-step LQR: below the stopping velocity (reference and ego) a proportional brake;
+/// else the longitudinal gain with A = 1, B = horizon dt, and the lateral gain on the horizon's
+/// composed linearised error dynamics along the curvatures `kappa` (one per step), at speeds
+/// integrated with the new acceleration.
+TrackerCommand lqr_command(const LqrTrackerConfig& config, double wheelbase_m, double v0,
+                           double v_ref, const LqrErrors& errors, const std::vector<double>& kappa,
+                           LqrNumerics numerics);
+
 /// Velocity and curvature profiles fitted to poses sampled every dt (regularised least squares,
 /// nuPlan's tracker_utils). M = poses - 1 entries each.
 struct ReferenceProfiles {

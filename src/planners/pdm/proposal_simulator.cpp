@@ -1,6 +1,5 @@
 #include "dplan/planners/pdm/proposal_simulator.hpp"
 
-#include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
 
@@ -20,7 +19,6 @@ sim::TrackerCommand ProposalSimulator::track(const sim::EgoDynamicState& state,
                                              const std::vector<Pose2>& poses,
                                              const sim::ReferenceProfiles& profiles,
                                              std::size_t index) const {
-  const double dt = tracker_.discretization_time_s;
   const int horizon = tracker_.tracking_horizon;
   const std::size_t num = profiles.velocity.size();
   // Initial errors against the proposal pose at this step.
@@ -40,40 +38,9 @@ sim::TrackerCommand ProposalSimulator::track(const sim::EgoDynamicState& state,
     kappa[k] = index + k < ref_idx ? profiles.curvature[index + k] : profiles.curvature[ref_idx];
   }
 
-  sim::TrackerCommand cmd;
-  if (v_ref <= tracker_.stopping_velocity_mps && v0 <= tracker_.stopping_velocity_mps) {
-    cmd.accel = -tracker_.stopping_proportional_gain * (v0 - v_ref);
-    cmd.steering_rate = 0.0;
-    return cmd;
-  }
-  const double b_lon = horizon * dt;
-  const double inverse = -1.0 / (b_lon * tracker_.q_longitudinal * b_lon + tracker_.r_longitudinal);
-  cmd.accel = inverse * b_lon * tracker_.q_longitudinal * (v0 - v_ref);
-
-  Eigen::Matrix3d a_acc = Eigen::Matrix3d::Identity();
-  Eigen::Vector3d b_acc = Eigen::Vector3d::Zero();
-  Eigen::Vector3d g_acc = Eigen::Vector3d::Zero();
-  const Eigen::Vector3d b_in(0.0, 0.0, dt);
-  double v = v0;  // v0 + cumsum(a dt), as tuplan integrates the profile
-  for (int k = 0; k < horizon; ++k) {
-    Eigen::Matrix3d ak = Eigen::Matrix3d::Identity();
-    ak(0, 1) = v * dt;
-    ak(1, 2) = v * dt / vehicle_.wheelbase_m;
-    const Eigen::Vector3d gk(0.0, -v * kappa[static_cast<std::size_t>(k)] * dt, 0.0);
-    a_acc = ak * a_acc;
-    b_acc = ak * b_acc + b_in;
-    g_acc = ak * g_acc + gk;
-    v += cmd.accel * dt;
-  }
-  const Eigen::Vector3d x0(lateral_error, heading_error, state.steering_angle);
-  Eigen::Vector3d e = a_acc * x0 + g_acc;
-  e(1) = std::atan2(std::sin(e(1)), std::cos(e(1)));
-  e(2) = std::atan2(std::sin(e(2)), std::cos(e(2)));
-  const Eigen::Vector3d q(tracker_.q_lateral_error, tracker_.q_heading_error, tracker_.q_steering);
-  const double btqb = b_acc.dot(q.cwiseProduct(b_acc));
-  const double inv = -1.0 / (btqb + tracker_.r_lateral);
-  cmd.steering_rate = inv * b_acc.dot(q.cwiseProduct(e));
-  return cmd;
+  return sim::lqr_command(tracker_, vehicle_.wheelbase_m, v0, v_ref,
+                          {lateral_error, heading_error, state.steering_angle}, kappa,
+                          sim::LqrNumerics::kTuplan);
 }
 
 std::vector<sim::EgoDynamicState> ProposalSimulator::simulate(
