@@ -34,3 +34,9 @@ endforeach()
 include(integration/cli.cmake)
 # the Python module
 include(python/python.cmake)
+# the source tree's structure: no function body longer than 150 lines (tools/function_lengths.py)
+add_test(NAME function_length_test
+         COMMAND /usr/bin/python3 -m unittest -v test_function_lengths
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}/tests/tools)
+set_tests_properties(function_length_test PROPERTIES LABELS "unit" TIMEOUT 120
+  ENVIRONMENT "DPLAN_SOURCE_DIR=${PROJECT_SOURCE_DIR};PYTHONDONTWRITEBYTECODE=1")

@@ -207,6 +207,8 @@ TEST_F(DiffusionPlannerTest, SameSeedAndThreadsGiveTheSameClosedLoop) {
   EXPECT_TRUE(same(run(1, 11), run(1, 11))) << "one thread";
   EXPECT_TRUE(same(run(2, 11), run(2, 11))) << "two threads";
   EXPECT_FALSE(same(run(1, 11), run(1, 12))) << "the seed must matter";
+  EXPECT_EQ(at::get_num_threads(), threads_before)
+      << "a planner's threads must leave the caller's thread count as it found it";
   at::set_num_threads(threads_before);
 }
 
