@@ -689,8 +689,7 @@ std::vector<Scenario> ScenarioNetImporter::import_file_impl(const std::filesyste
   lopt.default_lane_width_m = options_.default_lane_width_m;
   if (counts.speed_bumps > 0) {
     sc.notes.push_back(fmt::format("map: {} speed bumps not imported", counts.speed_bumps));
-    report.skip(file, sc.id,
-                fmt::format("{} speed bumps (no such map layer)", counts.speed_bumps));
+    report.skip(file, sc.id, fmt::format("{} speed bumps (no such map layer)", counts.speed_bumps));
   }
   attach_inferred_map(sc, raw, std::move(signals), lopt, report, file);
   return {std::move(sc)};

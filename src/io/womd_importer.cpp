@@ -231,8 +231,7 @@ struct ObjectFrame {
 // Object i's track in the local frame. Steps marked valid that hold the filler value are marked
 // invalid (and reported); `filler` takes the first invalid step's x, the file's filler value.
 scenario::Track read_object(const JsonRef& o, std::size_t i, const ObjectFrame& frame,
-                            const std::string& scenario_id, ImportReport& report,
-                            double& filler) {
+                            const std::string& scenario_id, ImportReport& report, double& filler) {
   const std::string& file = o.file();
   scenario::Track tr;
   tr.category = object_category(o, o["type"].string());
@@ -255,7 +254,8 @@ scenario::Track read_object(const JsonRef& o, std::size_t i, const ObjectFrame& 
     if (!val[t].is_boolean()) throw DataError(file, where("valid")(), "expected true/false");
     AgentState& s = tr.states[t];
     if (!val[t].get<bool>()) {
-      if (std::isnan(filler) && pos[t].is_object()) filler = loose_number(pos[t].value("x", json()));
+      if (std::isnan(filler) && pos[t].is_object())
+        filler = loose_number(pos[t].value("x", json()));
       continue;
     }
     if (!pos[t].is_object() || !vel[t].is_object())

@@ -216,8 +216,7 @@ model::DiffusionPlanner bench_network(const model::ModelConfig& mcfg, std::uint6
 
 // One step's phases, in milliseconds.
 struct StepTimes {
-  double step = 0, data = 0, forward = 0, backward = 0, allreduce = 0, clip = 0, adamw = 0,
-         ema = 0;
+  double step = 0, data = 0, forward = 0, backward = 0, allreduce = 0, clip = 0, adamw = 0, ema = 0;
 };
 
 // The training step on the synthetic batch, phase by phase.
@@ -295,8 +294,8 @@ void summarise_times(const std::vector<StepTimes>& times, std::int64_t global_b,
   r.allreduce_ms = median_of(times, &StepTimes::allreduce);
   r.forward_ms = median_of(times, &StepTimes::forward);
   r.backward_ms = median_of(times, &StepTimes::backward);
-  r.optimizer_ms = quantile(
-      column(times, [](const StepTimes& st) { return st.clip + st.adamw + st.ema; }), 0.5);
+  r.optimizer_ms =
+      quantile(column(times, [](const StepTimes& st) { return st.clip + st.adamw + st.ema; }), 0.5);
   r.data_ms = median_of(times, &StepTimes::data);
 }
 

@@ -427,16 +427,17 @@ bool train_batches(Loop& c, Checkpointer& checkpoint, LossWindow& window, DataLo
                                       loss, rate, lr));
     if (st.step % c.cfg.log_every == 0) {
       const double mean_loss = c.dist.average(window.loss / static_cast<double>(window.steps));
-      c.log({{"step", st.step},
-             {"epoch", st.epoch},
-             {"loss", mean_loss},
-             {"ego_loss", terms.ego_planning_loss.item<double>()},
-             {"neighbor_loss", terms.neighbor_prediction_loss.item<double>()},
-             {"grad_norm", step.grad_norm},
-             {"lr", lr},
-             {"samples_per_s", rate},
-             {"elapsed_s",
-              std::chrono::duration<double>(std::chrono::steady_clock::now() - c.t_start).count()}});
+      c.log(
+          {{"step", st.step},
+           {"epoch", st.epoch},
+           {"loss", mean_loss},
+           {"ego_loss", terms.ego_planning_loss.item<double>()},
+           {"neighbor_loss", terms.neighbor_prediction_loss.item<double>()},
+           {"grad_norm", step.grad_norm},
+           {"lr", lr},
+           {"samples_per_s", rate},
+           {"elapsed_s",
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - c.t_start).count()}});
       c.result.samples_per_second = rate;
       window.reset();
     }
@@ -514,8 +515,8 @@ TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const Train
   progress.set_quiet(hooks.quiet || !dist.is_main());
   progress.skip(static_cast<std::size_t>(st.step));
   TrainResult result;
-  Loop loop{cfg, mcfg,     norm,   net,    ema.get(), opt,   drop_gen,   dist,       device,
-            run, st,       log,    progress, result,  hooks, t_start,    total_steps};
+  Loop loop{cfg, mcfg, norm, net,      ema.get(), opt,   drop_gen, dist,       device,
+            run, st,   log,  progress, result,    hooks, t_start,  total_steps};
   Checkpointer checkpoint(loop);
   LossWindow window;
   bool stop = st.step >= total_steps;

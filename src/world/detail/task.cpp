@@ -57,10 +57,9 @@ std::vector<std::string> sumo_args(const TaskSpec& spec, const fs::path& net_fil
           "--xml-validation", "never", "--xml-validation.net", "never", "--error-log",
           errors.string(), "--lanechange.duration",
           fmt::format("{}", spec.sim.lane_change_duration_s), "--step-method.ballistic", "true",
-          "--collision.action", "warn", "--collision.check-junctions", "true",
-          "--time-to-teleport", fmt::format("{}", spec.sim.time_to_teleport_s),
-          "--ignore-route-errors", "true", "--max-depart-delay", "60", "--pedestrian.model",
-          "striping", "--threads", "1",
+          "--collision.action", "warn", "--collision.check-junctions", "true", "--time-to-teleport",
+          fmt::format("{}", spec.sim.time_to_teleport_s), "--ignore-route-errors", "true",
+          "--max-depart-delay", "60", "--pedestrian.model", "striping", "--threads", "1",
           // Debian's libsumo keeps SUMO's assertions. After a halt EIDM opens a startup window
           // as long as its pending reaction steps (MSCFModel_EIDM::finalizeSpeed ->
           // applyStartupDelay), and a vehicle already faster than SUMO's halting speed inside it

@@ -164,9 +164,8 @@ struct WorldMap::Build {
       const SumoConnection& sc = net.connections[c];
       scenario::Lane l;
       l.id = m.connection_element_[c];
-      l.source_id = sc.chain.empty()
-                        ? net.lanes[sc.from_lane].id + "->" + net.lanes[sc.to_lane].id
-                        : net.lanes[sc.chain.front()].id;
+      l.source_id = sc.chain.empty() ? net.lanes[sc.from_lane].id + "->" + net.lanes[sc.to_lane].id
+                                     : net.lanes[sc.chain.front()].id;
       l.is_connector = true;
       l.type = scenario::LaneType::kSurfaceStreet;
       l.centerline = Polyline(sc.shape);
