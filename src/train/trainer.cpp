@@ -166,10 +166,21 @@ model::DiffusionPlanner make_network(const TrainConfig& cfg, const model::ModelC
   model::DiffusionPlanner net(mcfg, cfg.seed);
   if (!cfg.init_weights.empty() && !resume) {
     const model::Checkpoint init = model::load_checkpoint(cfg.init_weights);
-    if (!(init.config == mcfg))
+    // A model without route tokens may start a run with them: the options are additions.
+    model::ModelConfig base = mcfg;
+    const bool adds_route_tokens = mcfg.route_tokens && !init.config.route_tokens;
+    if (adds_route_tokens) base.route_tokens = false;
+    if (!(init.config == base))
       throw ConfigError(cfg.init_weights, "config",
                         "the checkpoint's model config differs from the run's (" + cfg.model + ")");
-    model::load_state_dict(*net, init.inference_weights(), cfg.init_weights);
+    model::StateDict weights = init.inference_weights();
+    if (adds_route_tokens) {
+      // The new parameters keep their initialisation; every loaded one must exist.
+      model::StateDict own = model::state_dict(*net);
+      for (auto& [key, value] : weights) own[key] = value;
+      weights = std::move(own);
+    }
+    model::load_state_dict(*net, weights, cfg.init_weights);
   }
   return net;
 }
@@ -469,7 +480,8 @@ void end_epoch(Loop& c, Checkpointer& checkpoint, const TrainData& data, double 
 
 }  // namespace
 
-TrainResult train(TrainConfig cfg, const fs::path& run, bool resume, const TrainHooks& hooks) {
+TrainResult train(const TrainConfig& cfg, const fs::path& run, bool resume,
+                  const TrainHooks& hooks) {
   cfg.validate();
   const auto t_start = std::chrono::steady_clock::now();
   DistributedContext dist = start_distributed(hooks);

@@ -45,7 +45,7 @@ struct TrainHooks {
 /// physical memory). Takes effect if set before the first training step of the process.
 void set_cpu_cache_limit_mb(std::int64_t mb);
 
-TrainResult train(TrainConfig cfg, const std::filesystem::path& run_dir, bool resume,
+TrainResult train(const TrainConfig& cfg, const std::filesystem::path& run_dir, bool resume,
                   const TrainHooks& hooks = {});
 
 }  // namespace dplan::train
