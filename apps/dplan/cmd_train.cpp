@@ -40,6 +40,7 @@ struct TrainCliOptions {
   bool no_ema = false;
   int predicted_neighbors = -1;
   bool ego_state_input = false;
+  bool route_tokens = false;
   bool quiet = false;
   int nproc = 1;
 };
@@ -76,6 +77,7 @@ int run_train(const TrainCliOptions& o) {
   if (o.no_ema) cfg.ema = false;
   if (o.predicted_neighbors >= 0) cfg.predicted_neighbors = o.predicted_neighbors;
   if (o.ego_state_input) cfg.ego_state_input = true;
+  if (o.route_tokens) cfg.route_tokens = true;
   train::TrainHooks hooks;
   hooks.quiet = o.quiet;
   apply_dist_timeout(hooks);
@@ -137,6 +139,9 @@ void register_train(CLI::App& app, Action& action) {
   cmd->add_flag(
       "--ego-state-input", o->ego_state_input,
       "Ablation: the ego's velocity, acceleration, steering and yaw rate as a model input");
+  cmd->add_flag("--route-tokens", o->route_tokens,
+                "Option: the DiT attends to the route lanes as tokens (gated, zero-initialised; "
+                "--init-weights may name a model without them)");
   cmd->add_flag("-q,--quiet", o->quiet, "No progress line");
   cmd->add_option("--nproc", o->nproc,
                   "Data-parallel ranks on this machine (c10d Gloo over the loopback, one thread "

@@ -51,6 +51,7 @@ void for_each_double(ModelConfig& c, F&& f) {
 template <typename F>
 void for_each_bool(ModelConfig& c, F&& f) {
   f("ego_state_input", c.ego_state_input);
+  f("route_tokens", c.route_tokens);
 }
 
 }  // namespace

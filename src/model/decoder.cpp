@@ -81,7 +81,8 @@ torch::Tensor TimestepEmbedderImpl::forward(const torch::Tensor& t) {
 
 // ---- DiT block ---------------------------------------------------------------------------------
 
-DiTBlockImpl::DiTBlockImpl(std::int64_t dim, std::int64_t heads, double dropout, double mlp_ratio) {
+DiTBlockImpl::DiTBlockImpl(std::int64_t dim, std::int64_t heads, double dropout, double mlp_ratio,
+                           bool route_tokens) {
   const auto hidden = static_cast<std::int64_t>(dim * mlp_ratio);
   norm1 = register_module("norm1", make_layer_norm(dim));
   attn = register_module("attn", MultiheadAttention(dim, heads, dropout));
@@ -93,16 +94,27 @@ DiTBlockImpl::DiTBlockImpl(std::int64_t dim, std::int64_t heads, double dropout,
   cross_attn = register_module("cross_attn", MultiheadAttention(dim, heads, dropout));
   norm4 = register_module("norm4", make_layer_norm(dim));
   mlp2 = register_module("mlp2", Mlp(dim, hidden, dim, Gelu::kTanh, 0.0));
+  if (route_tokens) {
+    route_norm = register_module("route_norm", make_layer_norm(dim));
+    route_attn = register_module("route_attn", MultiheadAttention(dim, heads, dropout));
+    route_gate = register_parameter("route_gate", torch::zeros({dim}));
+  }
 }
 
 torch::Tensor DiTBlockImpl::forward(const torch::Tensor& x, const KeyValue& cross_kv,
-                                    const torch::Tensor& mod, const torch::Tensor& self_mask) {
+                                    const torch::Tensor& mod, const torch::Tensor& self_mask,
+                                    const RouteTokens* route) {
   RECORD_USER_SCOPE("dplan/decoder/dit_block");
   auto m = mod.chunk(6, 1);  // shift_msa, scale_msa, gate_msa, shift_mlp, scale_mlp, gate_mlp
   auto h = modulate(norm1->forward(x), m[0], m[1]);
   auto out = x + m[2].unsqueeze(1) * attn->forward_self(h, self_mask);
   h = modulate(norm2->forward(out), m[3], m[4]);
   out = out + m[5].unsqueeze(1) * mlp1->forward(h);
+  if (route_attn) {
+    TORCH_CHECK(route != nullptr, "DiTBlock: this block attends to route tokens; none given");
+    out = out + route_gate * route->present *
+                    route_attn->attend(route_norm->forward(out), route->kv, route->mask);
+  }
   // No residual and no key mask around the cross-attention, no residual around MLP2.
   out = cross_attn->attend(norm3->forward(out), cross_kv);
   return mlp2->forward(norm4->forward(out));
@@ -144,6 +156,10 @@ DiTImpl::DiTImpl(const ModelConfig& c) : config(c) {
     ego_state_proj = register_module(
         "ego_state_proj", Mlp(kEgoStateDims, c.hidden_dim, c.hidden_dim, Gelu::kExact, 0.0));
   }
+  if (c.route_tokens) {
+    route_token_proj = register_module(
+        "route_token_proj", Mlp(c.route_len * 4, c.hidden_dim, c.hidden_dim, Gelu::kExact, 0.0));
+  }
   agent_embedding = register_module("agent_embedding", torch::nn::Embedding(2, c.hidden_dim));
   preproj = register_module(
       "preproj", Mlp(c.output_dim(), c.preproj_hidden_dim, c.hidden_dim, Gelu::kExact, 0.0));
@@ -151,7 +167,8 @@ DiTImpl::DiTImpl(const ModelConfig& c) : config(c) {
       register_module("t_embedder", TimestepEmbedder(c.hidden_dim, c.frequency_embedding_size));
   blocks = register_module("blocks", torch::nn::ModuleList());
   for (std::int64_t i = 0; i < c.decoder_depth; ++i) {
-    blocks->push_back(DiTBlock(c.hidden_dim, c.num_heads, c.decoder_drop_path_rate, c.mlp_ratio));
+    blocks->push_back(
+        DiTBlock(c.hidden_dim, c.num_heads, c.decoder_drop_path_rate, c.mlp_ratio, c.route_tokens));
   }
   final_layer = register_module("final_layer", FinalLayer(c.hidden_dim, c.output_dim()));
 }
@@ -182,9 +199,32 @@ DecoderContext DiTImpl::prepare(const torch::Tensor& encoding, const torch::Tens
   for (const auto& block : *blocks) {
     ctx.cross_kv.push_back(block->as<DiTBlockImpl>()->cross_attn->project_kv(encoding));
   }
+  if (route_token_proj) add_route_tokens(ctx, route_lanes);
   auto ego = torch::zeros({ctx.batch, 1}, neighbor_current_mask.options().dtype(torch::kBool));
   ctx.self_mask = torch::cat({ego, neighbor_current_mask.to(torch::kBool)}, 1);
   return ctx;
+}
+
+void DiTImpl::add_route_tokens(DecoderContext& ctx, const torch::Tensor& route_lanes) {
+  TORCH_CHECK(route_lanes.dim() == 4 && route_lanes.size(0) == ctx.batch &&
+                  route_lanes.size(2) == config.route_len,
+              "DiT::prepare: route_lanes must be [", ctx.batch, ", R, ", config.route_len,
+              ", 12], got ", route_lanes.sizes());
+  const auto b = route_lanes.size(0), r = route_lanes.size(1);
+  auto x = route_lanes.slice(-1, 0, 4);                       // (x, y, dx, dy)
+  auto lane_missing = x.ne(0).any(-1).any(-1).logical_not();  // [B, R]
+  auto no_route = lane_missing.all(-1, /*keepdim=*/true);     // [B, 1]
+  // A sample without any route lane attends to its first (zero) slot, and its result is
+  // multiplied by 0: no row of the mask is all true (softmax of nothing is NaN).
+  auto first = torch::zeros_like(lane_missing);
+  first.select(1, 0).fill_(true);
+  auto mask = lane_missing.logical_and(no_route.logical_and(first).logical_not());
+  auto tokens = route_token_proj->forward(x.reshape({b, r, config.route_len * 4}));  // [B, R, D]
+  auto present = no_route.logical_not().to(tokens.scalar_type()).view({b, 1, 1});
+  for (const auto& block : *blocks) {
+    auto* blk = block->as<DiTBlockImpl>();
+    ctx.route.push_back({blk->route_attn->project_kv(tokens), mask, present});
+  }
 }
 
 Conditioning DiTImpl::condition(const DecoderContext& ctx, const torch::Tensor& t) {
@@ -218,7 +258,8 @@ torch::Tensor DiTImpl::denoise(const DecoderContext& ctx, const Conditioning& co
   auto mask = ctx.batch == b ? ctx.self_mask : ctx.self_mask.expand({b, p});
   std::size_t i = 0;
   for (const auto& block : *blocks) {
-    h = block->as<DiTBlockImpl>()->forward(h, ctx.cross_kv[i], cond.blocks[i], mask);
+    h = block->as<DiTBlockImpl>()->forward(h, ctx.cross_kv[i], cond.blocks[i], mask,
+                                           ctx.route.empty() ? nullptr : &ctx.route[i]);
     ++i;
   }
   return final_layer->forward(h, cond.final);

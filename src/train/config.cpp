@@ -72,6 +72,7 @@ std::string TrainConfig::to_json() const {
   j["dropout"] = dropout;
   j["predicted_neighbors"] = predicted_neighbors;
   j["ego_state_input"] = ego_state_input;
+  if (route_tokens) j["route_tokens"] = true;
   j["epochs"] = epochs;
   j["max_steps"] = max_steps;
   j["batch_size"] = batch_size;
@@ -130,6 +131,7 @@ TrainConfig TrainConfig::from_json(const std::string& text, const std::string& o
                                               "dropout",
                                               "predicted_neighbors",
                                               "ego_state_input",
+                                              "route_tokens",
                                               "epochs",
                                               "max_steps",
                                               "batch_size",
@@ -166,6 +168,7 @@ TrainConfig TrainConfig::from_json(const std::string& text, const std::string& o
   get(j, "dropout", c.dropout);
   get(j, "predicted_neighbors", c.predicted_neighbors);
   get(j, "ego_state_input", c.ego_state_input);
+  get(j, "route_tokens", c.route_tokens);
   get(j, "epochs", c.epochs);
   get(j, "max_steps", c.max_steps);
   get(j, "batch_size", c.batch_size);

@@ -55,6 +55,16 @@ struct ModelConfig {
   /// when true, so official configs stay byte-identical.
   bool ego_state_input = false;
 
+  /// The route as tokens (issue 19's route-signal option): every route lane's 20 points
+  /// (x, y, dx, dy) become one token (`decoder.decoder.dit.route_token_proj`), and each DiT
+  /// block attends to them (`route_norm`, `route_attn`, masked to the lanes present) through a
+  /// zero-initialised gate (`route_gate`), after its self-attention and MLP1 and before the
+  /// official cross-attention. The official path (the mean-pooled route encoding in adaLN) is
+  /// unchanged, and with the gate at zero the block computes exactly the official one, so a
+  /// model trained without the option can be continued with it (train --init-weights). JSON key
+  /// "route_tokens", written only when true.
+  bool route_tokens = false;
+
   /// The official default ("paper"), and smaller configs for CPU training ("small", "tiny").
   static ModelConfig named(const std::string& name);
   static std::vector<std::string> names();

@@ -55,21 +55,37 @@ class TimestepEmbedderImpl : public torch::nn::Module {
 };
 TORCH_MODULE(TimestepEmbedder);
 
+/// The route tokens one block attends to (ModelConfig::route_tokens): projected keys and
+/// values, which lanes to ignore, and which samples have a route at all.
+struct RouteTokens {
+  KeyValue kv;            ///< [Bc, heads, R, D/heads] each
+  torch::Tensor mask;     ///< [Bc, R] bool, true = no such lane (never all true in a row)
+  torch::Tensor present;  ///< [Bc, 1, 1] float: 0 for a sample without any route lane
+};
+
 /// DiTBlock with the official structure: adaLN-modulated self-attention and MLP1 with gated
-/// residuals, then cross-attention and MLP2 WITHOUT residuals (x is replaced).
+/// residuals, then cross-attention and MLP2 WITHOUT residuals (x is replaced). With
+/// `route_tokens`, a gated (zero-initialised) residual attention over the route tokens comes
+/// between MLP1 and the cross-attention.
 class DiTBlockImpl : public torch::nn::Module {
  public:
-  DiTBlockImpl(std::int64_t dim, std::int64_t heads, double dropout, double mlp_ratio);
+  DiTBlockImpl(std::int64_t dim, std::int64_t heads, double dropout, double mlp_ratio,
+               bool route_tokens = false);
   /// x [B, P, D]; cross_kv: projected context (batch B or 1); mod [B or 1, 6D] =
-  /// adaLN_modulation(y); self_mask [B or 1, P] bool (true = ignore). Returns [B, P, D].
+  /// adaLN_modulation(y); self_mask [B or 1, P] bool (true = ignore); route: required with
+  /// route tokens, else ignored. Returns [B, P, D].
   torch::Tensor forward(const torch::Tensor& x, const KeyValue& cross_kv, const torch::Tensor& mod,
-                        const torch::Tensor& self_mask);
+                        const torch::Tensor& self_mask, const RouteTokens* route = nullptr);
 
   torch::nn::LayerNorm norm1{nullptr}, norm2{nullptr}, norm3{nullptr}, norm4{nullptr};
   MultiheadAttention attn{nullptr}, cross_attn{nullptr};
   Mlp mlp1{nullptr}, mlp2{nullptr};
   Container adaLN_modulation{nullptr};
   Dense ada_linear{nullptr};  // adaLN_modulation.1 (index 0 is the SiLU)
+  // Only with route tokens:
+  torch::nn::LayerNorm route_norm{nullptr};
+  MultiheadAttention route_attn{nullptr};
+  torch::Tensor route_gate;  ///< [D], zero-initialised
 };
 TORCH_MODULE(DiTBlock);
 
@@ -92,6 +108,7 @@ TORCH_MODULE(FinalLayer);
 struct DecoderContext {
   torch::Tensor route_encoding;    ///< [Bc, D]; + the ego-state embedding (ego_state_input)
   std::vector<KeyValue> cross_kv;  ///< per DiT block, [Bc, heads, 107, D/heads] each
+  std::vector<RouteTokens> route;  ///< per DiT block, only with ModelConfig::route_tokens
   torch::Tensor self_mask;         ///< [Bc, P] bool (ego false, neighbours: current missing)
   std::int64_t batch = 0;          ///< Bc; denoise() accepts B == Bc, or any B when Bc == 1
 };
@@ -127,8 +144,12 @@ class DiTImpl : public torch::nn::Module {
                         const torch::Tensor& neighbor_current_mask,
                         const torch::Tensor& ego_current_state = {});
 
+  /// ctx.route: the route lanes as tokens, every block's keys and values (route_tokens only).
+  void add_route_tokens(DecoderContext& ctx, const torch::Tensor& route_lanes);
+
   RouteEncoder route_encoder{nullptr};
-  Mlp ego_state_proj{nullptr};  ///< only with config.ego_state_input: [.., 6] -> [.., D]
+  Mlp ego_state_proj{nullptr};    ///< only with config.ego_state_input: [.., 6] -> [.., D]
+  Mlp route_token_proj{nullptr};  ///< only with config.route_tokens: [.., 20 * 4] -> [.., D]
   torch::nn::Embedding agent_embedding{nullptr};
   Mlp preproj{nullptr};
   TimestepEmbedder t_embedder{nullptr};

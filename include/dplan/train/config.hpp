@@ -34,6 +34,10 @@ struct TrainConfig {
   bool dropout = true;           ///< false: every dropout / DropPath rate 0 (ablation)
   int predicted_neighbors = 10;  ///< jointly denoised neighbours (ablation: fewer)
   bool ego_state_input = false;  ///< ablation: the ego's velocity etc. as an input (ModelConfig)
+  /// Option: the DiT attends to the route lanes as tokens (ModelConfig::route_tokens). With
+  /// init_weights from a model without them, the shared weights load and the new ones start
+  /// from their initialisation (the gate at zero: the loaded model's outputs, exactly).
+  bool route_tokens = false;
   /// "official" ((x - 10) / 20 for every future point) or "per-step" (displacements from the
   /// current state, scaled per step: model::StateNormalizer::per_step). Stored in the checkpoint.
   std::string output_normalization = "official";

@@ -6,6 +6,7 @@ model::ModelConfig model_config(const TrainConfig& cfg) {
   model::ModelConfig m = model::ModelConfig::named(cfg.model);
   m.predicted_neighbor_num = cfg.predicted_neighbors;
   m.ego_state_input = cfg.ego_state_input;
+  m.route_tokens = cfg.route_tokens;
   if (!cfg.dropout) {
     m.encoder_drop_path_rate = 0.0;
     m.decoder_drop_path_rate = 0.0;

@@ -7,6 +7,7 @@
 #include <map>
 
 #include "dplan/core/error.hpp"
+#include "dplan/model/checkpoint.hpp"
 #include "dplan/model/config.hpp"
 #include "dplan/model/diffusion_planner.hpp"
 #include "dplan/model/flops.hpp"
@@ -343,6 +344,54 @@ TEST(Decoder, EgoStateInputIsReadOnlyWhenEnabled) {
   auto enc = m->encode(in);
   auto mask = m->neighbor_current_mask(in);
   EXPECT_THROW(m->dit()->prepare(enc.encoding, in.route_lanes, mask), c10::Error);
+}
+
+// The route-token option (issue 19): with its gate at zero the DiT computes exactly the
+// model without it (so training can continue from such a model); with the gate open the route
+// lanes reach each block as tokens; a scene without route lanes stays finite.
+TEST(Decoder, RouteTokensStartAsTheModelWithoutThem) {
+  auto cfg = ModelConfig::named("tiny");
+  DiffusionPlanner base(cfg, 1);
+  randomize_weights(*base, 11);
+  base->eval();
+  auto with = cfg;
+  with.route_tokens = true;
+  DiffusionPlanner ext(with, 2);
+  ext->eval();
+  StateDict w = state_dict(*ext);
+  for (const auto& [k, v] : state_dict(*base)) w[k] = v;
+  load_state_dict(*ext, w, "test");
+  const auto d = cfg.hidden_dim;
+  const auto extra = (with.route_len * 4 * d + d) + (d * d + d) +
+                     cfg.decoder_depth * ((2 * d) + (3 * d * d + 3 * d) + (d * d + d) + d);
+  EXPECT_EQ(ext->parameter_count(), base->parameter_count() + extra);
+
+  torch::NoGradGuard g;
+  auto in = normalized_scene(cfg, SyntheticScene::typical(), 12);
+  auto x = torch::randn({1, 11, 81, 4}, make_generator(13));
+  auto t = torch::full({1}, 0.4);
+  auto a = base->denoise(base->encode(in), in, x, t);
+  auto b = ext->denoise(ext->encode(in), in, x, t);
+  EXPECT_EQ(test::max_abs_diff(a, b), 0.0) << "a closed gate must leave the official output";
+
+  for (const auto& p : ext->named_parameters()) {
+    if (p.key().find("route_gate") != std::string::npos) p.value().fill_(1.0);
+  }
+  auto c = ext->denoise(ext->encode(in), in, x, t);
+  EXPECT_GT(test::max_abs_diff(a, c), 1e-4) << "an open gate must let the route tokens in";
+
+  auto no_route = in;
+  no_route.route_lanes = torch::zeros_like(in.route_lanes);
+  auto e = ext->denoise(ext->encode(no_route), no_route, x, t);
+  EXPECT_TRUE(torch::isfinite(e).all().item<bool>());
+  auto f = base->denoise(base->encode(no_route), no_route, x, t);
+  EXPECT_EQ(test::max_abs_diff(e, f), 0.0) << "no route lane: nothing to attend to";
+
+  EXPECT_EQ(cfg.to_json().find("\"route_tokens\""), std::string::npos);  // args.json unchanged
+  const auto back = ModelConfig::from_json(with.to_json(), "test");
+  EXPECT_TRUE(back.route_tokens);
+  EXPECT_EQ(back, with);
+  EXPECT_NE(back, cfg);
 }
 
 TEST(Decoder, TimestepEmbeddingIsCosFirstOnRawT) {

@@ -129,6 +129,52 @@ TEST_F(Trainer, EgoStateInputTrainsItsProjection) {
   EXPECT_GT((ck.weights.at(key) - initial).abs().max().item<double>(), 1e-6);
 }
 
+// The route-token option end to end: a run with it starts from a model trained without it
+// (every shared weight loaded, the gate at zero), records it, and opens the gate.
+TEST_F(Trainer, RouteTokensContinueAModelWithoutThem) {
+  TrainConfig c = small_config(dir_ / "s.db");
+  c.max_steps = 2;
+  TrainHooks hooks;
+  hooks.quiet = true;
+  train(c, dir_ / "base", false, hooks);
+  const model::Checkpoint base = model::load_checkpoint(dir_ / "base" / "model.dpt");
+
+  c.route_tokens = true;
+  c.init_weights = (dir_ / "base" / "model.dpt").string();
+  c.max_steps = 4;
+  c.lr = 1e-7;  // barely moves: the shared weights come back as loaded
+  TrainConfig moving = c;
+  moving.lr = 1e-3;
+  train(c, dir_ / "still", false, hooks);
+  train(moving, dir_ / "run", false, hooks);
+  EXPECT_TRUE(TrainConfig::load((dir_ / "run" / "config.json").string()).route_tokens);
+  const model::Checkpoint still = model::load_checkpoint(dir_ / "still" / "model.dpt");
+  const model::Checkpoint ck = model::load_checkpoint(dir_ / "run" / "model.dpt");
+  EXPECT_TRUE(ck.config.route_tokens);
+  const model::DiffusionPlanner fresh(ck.config, c.seed + 1);
+  double fresh_diff = 0.0;
+  for (const auto& p : fresh->named_parameters()) {
+    const auto it = base.inference_weights().find(p.key());
+    if (it != base.inference_weights().end())
+      fresh_diff = std::max(fresh_diff, (p.value() - it->second).abs().max().item<double>());
+  }
+  EXPECT_GT(fresh_diff, 1e-2);  // so the check below can tell loaded from drawn
+  for (const auto& [k, v] : base.inference_weights()) {
+    ASSERT_TRUE(still.weights.count(k)) << k;
+    EXPECT_LT((still.weights.at(k) - v).abs().max().item<double>(), 1e-5) << k << " not loaded";
+  }
+  const std::string gate = "decoder.decoder.dit.blocks.0.route_gate";
+  ASSERT_TRUE(still.weights.count(gate));
+  EXPECT_LT(still.weights.at(gate).abs().max().item<double>(), 1e-5);
+  EXPECT_GT(ck.weights.at(gate).abs().max().item<double>(), 0.0) << "the gate must train";
+
+  // A model with route tokens does not start a run without them.
+  TrainConfig back = small_config(dir_ / "s.db");
+  back.init_weights = (dir_ / "run" / "model.dpt").string();
+  back.max_steps = 1;
+  EXPECT_THROW(train(back, dir_ / "back", false, hooks), ConfigError);
+}
+
 TEST_F(Trainer, AResumedRunEqualsAnUninterruptedOne) {
   // Dropout, DropPath and augmentation on: their random state must come back too.
   TrainConfig c = small_config(dir_ / "s.db");
