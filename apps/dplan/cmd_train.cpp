@@ -41,6 +41,7 @@ struct TrainCliOptions {
   int predicted_neighbors = -1;
   bool ego_state_input = false;
   bool route_tokens = false;
+  double extension_lr_scale = 0.0;
   bool quiet = false;
   int nproc = 1;
 };
@@ -78,6 +79,7 @@ int run_train(const TrainCliOptions& o) {
   if (o.predicted_neighbors >= 0) cfg.predicted_neighbors = o.predicted_neighbors;
   if (o.ego_state_input) cfg.ego_state_input = true;
   if (o.route_tokens) cfg.route_tokens = true;
+  if (o.extension_lr_scale > 0.0) cfg.extension_lr_scale = o.extension_lr_scale;
   train::TrainHooks hooks;
   hooks.quiet = o.quiet;
   apply_dist_timeout(hooks);
@@ -142,6 +144,10 @@ void register_train(CLI::App& app, Action& action) {
   cmd->add_flag("--route-tokens", o->route_tokens,
                 "Option: the DiT attends to the route lanes as tokens (gated, zero-initialised; "
                 "--init-weights may name a model without them)");
+  cmd->add_option("--extension-lr-scale", o->extension_lr_scale,
+                  "Learning rate of the extensions' parameters (route tokens) relative to --lr "
+                  "(default 1)")
+      ->check(CLI::PositiveNumber);
   cmd->add_flag("-q,--quiet", o->quiet, "No progress line");
   cmd->add_option("--nproc", o->nproc,
                   "Data-parallel ranks on this machine (c10d Gloo over the loopback, one thread "

@@ -78,6 +78,7 @@ std::string TrainConfig::to_json() const {
   j["batch_size"] = batch_size;
   j["lr"] = lr;
   j["weight_decay"] = weight_decay;
+  if (extension_lr_scale != 1.0) j["extension_lr_scale"] = extension_lr_scale;
   j["warmup_epochs"] = warmup_epochs;
   j["grad_clip"] = grad_clip;
   j["ema"] = ema;
@@ -137,6 +138,7 @@ TrainConfig TrainConfig::from_json(const std::string& text, const std::string& o
                                               "batch_size",
                                               "lr",
                                               "weight_decay",
+                                              "extension_lr_scale",
                                               "warmup_epochs",
                                               "grad_clip",
                                               "ema",
@@ -174,6 +176,7 @@ TrainConfig TrainConfig::from_json(const std::string& text, const std::string& o
   get(j, "batch_size", c.batch_size);
   get(j, "lr", c.lr);
   get(j, "weight_decay", c.weight_decay);
+  get(j, "extension_lr_scale", c.extension_lr_scale);
   get(j, "warmup_epochs", c.warmup_epochs);
   get(j, "grad_clip", c.grad_clip);
   get(j, "ema", c.ema);
@@ -217,6 +220,7 @@ void TrainConfig::validate() const {
   if (max_steps < 0) throw ConfigError(o, "max_steps", "must be >= 0");
   if (!(lr > 0.0)) throw ConfigError(o, "lr", "must be > 0");
   if (!(weight_decay >= 0.0)) throw ConfigError(o, "weight_decay", "must be >= 0");
+  if (!(extension_lr_scale > 0.0)) throw ConfigError(o, "extension_lr_scale", "must be > 0");
   if (warmup_epochs < 0) throw ConfigError(o, "warmup_epochs", "must be >= 0");
   if (!(grad_clip >= 0.0)) throw ConfigError(o, "grad_clip", "must be >= 0");
   if (!(ema_decay >= 0.0 && ema_decay < 1.0))

@@ -309,6 +309,31 @@ StepResult optimisation_step(const TrainConfig& cfg, const model::ModelConfig& m
   return out;
 }
 
+// Whether a parameter belongs to a model extension (route tokens), not the official model.
+bool extension_parameter(const std::string& key) {
+  return key.find("route_token_proj.") != std::string::npos ||
+         key.find(".route_norm.") != std::string::npos ||
+         key.find(".route_attn.") != std::string::npos ||
+         key.find(".route_gate") != std::string::npos;
+}
+
+// AdamW over the network; with extension_lr_scale != 1 the extensions' parameters form a second
+// group (its learning rate is set with the first's, times the scale).
+torch::optim::AdamW make_optimizer(const TrainConfig& cfg, model::DiffusionPlanner& net) {
+  const auto options = torch::optim::AdamWOptions(cfg.lr).weight_decay(cfg.weight_decay);
+  std::vector<torch::Tensor> official, extension;
+  for (const auto& p : net->named_parameters())
+    (extension_parameter(p.key()) ? extension : official).push_back(p.value());
+  if (cfg.extension_lr_scale == 1.0 || extension.empty())
+    return torch::optim::AdamW(net->parameters(), options);
+  auto scaled = options;
+  scaled.lr(cfg.lr * cfg.extension_lr_scale);
+  std::vector<torch::optim::OptimizerParamGroup> groups;
+  groups.emplace_back(official, std::make_unique<torch::optim::AdamWOptions>(options));
+  groups.emplace_back(extension, std::make_unique<torch::optim::AdamWOptions>(scaled));
+  return torch::optim::AdamW(std::move(groups), options);
+}
+
 // A peer that dies makes the collectives time out with an error naming the rank, instead of
 // hanging (validation runs on rank 0 while the others wait).
 DistributedContext start_distributed(const TrainHooks& hooks) {
@@ -504,8 +529,7 @@ TrainResult train(const TrainConfig& cfg, const fs::path& run, bool resume,
   net->set_dropout_generator(drop_gen);
   std::unique_ptr<ModelEma> ema =
       cfg.ema ? std::make_unique<ModelEma>(*net, cfg.ema_decay) : nullptr;
-  torch::optim::AdamW opt(net->parameters(),
-                          torch::optim::AdamWOptions(cfg.lr).weight_decay(cfg.weight_decay));
+  torch::optim::AdamW opt = make_optimizer(cfg, net);
   RunState st;
   if (resume) st = load_state(run / "checkpoints" / "state.pt", net, ema.get(), opt, drop_gen);
   if (dist.is_main() && resume) truncate_metrics(metrics_path, st.step);
@@ -534,8 +558,10 @@ TrainResult train(const TrainConfig& cfg, const fs::path& run, bool resume,
   bool stop = st.step >= total_steps;
   while (!stop && st.epoch < cfg.epochs) {
     const double lr = schedule.at_epoch(st.epoch);
-    for (auto& group : opt.param_groups())
-      static_cast<torch::optim::AdamWOptions&>(group.options()).lr(lr);
+    for (std::size_t g = 0; g < opt.param_groups().size(); ++g) {
+      static_cast<torch::optim::AdamWOptions&>(opt.param_groups()[g].options())
+          .lr(g == 0 ? lr : lr * cfg.extension_lr_scale);
+    }
     DataLoader loader(data.train, epoch_order(data.n_train, cfg.seed, st.epoch),
                       static_cast<std::size_t>(cfg.batch_size), cfg.workers, dist.rank(),
                       dist.world_size(), st.batch_in_epoch);

@@ -47,6 +47,10 @@ struct TrainConfig {
   int batch_size = 32;         ///< global batch (split over ranks)
   double lr = 5e-4;
   double weight_decay = 0.01;
+  /// The learning rate of the model extensions' parameters (route tokens) relative to lr: a
+  /// zero-initialised gate added to trained weights otherwise opens slowly. Written to the
+  /// run's config only when not 1.
+  double extension_lr_scale = 1.0;
   int warmup_epochs = 5;
   double grad_clip = 5.0;  ///< 0 = off
   bool ema = true;

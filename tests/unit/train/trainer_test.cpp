@@ -168,6 +168,18 @@ TEST_F(Trainer, RouteTokensContinueAModelWithoutThem) {
   EXPECT_LT(still.weights.at(gate).abs().max().item<double>(), 1e-5);
   EXPECT_GT(ck.weights.at(gate).abs().max().item<double>(), 0.0) << "the gate must train";
 
+  // --extension-lr-scale: the extensions' parameters learn that much faster (Adam's steps scale
+  // with the learning rate), the run's config records it.
+  TrainConfig fast = moving;
+  fast.extension_lr_scale = 50.0;
+  train(fast, dir_ / "fast", false, hooks);
+  EXPECT_EQ(TrainConfig::load((dir_ / "fast" / "config.json").string()).extension_lr_scale, 50.0);
+  const model::Checkpoint quick = model::load_checkpoint(dir_ / "fast" / "model.dpt");
+  EXPECT_GT(quick.weights.at(gate).abs().max().item<double>(),
+            10.0 * ck.weights.at(gate).abs().max().item<double>());
+  fast.extension_lr_scale = 0.0;
+  EXPECT_THROW(fast.validate(), ConfigError);
+
   // A model with route tokens does not start a run without them.
   TrainConfig back = small_config(dir_ / "s.db");
   back.init_weights = (dir_ / "run" / "model.dpt").string();
