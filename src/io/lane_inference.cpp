@@ -189,6 +189,9 @@ struct Work {
 // One lane-inference run over a raw map: the steps of infer_map, each reading what the
 // steps before it left in these fields.
 struct Inference {
+  Inference(const RawMap& raw_map, const LaneInferenceOptions& options)
+      : raw(raw_map), opt(options) {}
+
   const RawMap& raw;
   const LaneInferenceOptions& opt;
   InferredMap out;
@@ -700,7 +703,7 @@ void Inference::areas_and_lines() {
 }  // namespace
 
 InferredMap infer_map(const RawMap& raw, const LaneInferenceOptions& opt) {
-  Inference in{raw, opt};
+  Inference in(raw, opt);
   in.out.data.name = raw.name;
   in.lanes.reserve(raw.lanes.size());
   in.clean_centerlines();
