@@ -29,6 +29,16 @@ torch::Tensor Stochastic::dropout(const torch::Tensor& x, double p, bool trainin
   return x * keep / (1.0 - p);
 }
 
+torch::Tensor Stochastic::gelu_dropout(const torch::Tensor& x, Gelu kind, double p,
+                                       bool training) const {
+  if (training && at::GradMode::is_enabled() && detail::fused_gelu_supported(x)) {
+    // The seed drawn where dropout() would draw it: the same masks as the unfused path.
+    const std::uint64_t seed = p > 0.0 ? detail::draw_seed(generator_) : 0;
+    return detail::fused_gelu_dropout(x, kind == Gelu::kTanh, p, seed);
+  }
+  return dropout(gelu(x, kind), p, training);
+}
+
 torch::Tensor Stochastic::drop_path(const torch::Tensor& x, double p, bool training) const {
   if (!training || p <= 0.0) return x;
   std::vector<std::int64_t> shape(static_cast<std::size_t>(x.dim()), 1);
@@ -104,7 +114,7 @@ MlpImpl::MlpImpl(std::int64_t in, std::int64_t hidden, std::int64_t out, Gelu ac
 }
 
 torch::Tensor MlpImpl::forward_hidden(const torch::Tensor& x) {
-  return dropout(gelu(fc1->forward(x), act), drop, is_training());
+  return gelu_dropout(fc1->forward(x), act, drop, is_training());
 }
 
 torch::Tensor MlpImpl::forward(const torch::Tensor& x) {
@@ -112,7 +122,7 @@ torch::Tensor MlpImpl::forward(const torch::Tensor& x) {
 }
 
 torch::Tensor MlpImpl::forward_tokens(const torch::Tensor& x) {
-  auto h = dropout(gelu(fc1->forward_rows(x), act), drop, is_training());
+  auto h = gelu_dropout(fc1->forward_rows(x), act, drop, is_training());
   return dropout(fc2->forward_rows(h), drop, is_training());
 }
 

@@ -45,6 +45,9 @@ class Stochastic {
  protected:
   /// Inverted dropout with probability p when `training`, else x.
   torch::Tensor dropout(const torch::Tensor& x, double p, bool training) const;
+  /// dropout(gelu(x, kind), p, training); in training with autograd on an AVX-512 CPU one fused
+  /// pass each way (model/detail/fused_ops.hpp), with the same dropout masks.
+  torch::Tensor gelu_dropout(const torch::Tensor& x, Gelu kind, double p, bool training) const;
   /// timm DropPath: zeroes whole samples (dim 0) with probability p, scales the rest by 1/(1-p).
   torch::Tensor drop_path(const torch::Tensor& x, double p, bool training) const;
 

@@ -38,37 +38,115 @@ inline std::uint32_t hash32(std::uint64_t seed, std::uint64_t i) {
   return static_cast<std::uint32_t>(mix64(seed + i * 0x9E3779B97F4A7C15ULL) >> 32);
 }
 
-// The same loops in two builds, the AVX-512 one taken when the CPU has it (they vectorise).
-// NOLINTBEGIN(bugprone-macro-parentheses): `attr` is an attribute, which takes no parentheses.
-#define DPLAN_DROPOUT_KERNELS(suffix, attr)                                                    \
-  attr void dropout_forward_##suffix(const float* x, float* y, std::uint8_t* m,                \
-                                     std::int64_t begin, std::int64_t end, std::uint64_t seed, \
-                                     std::uint32_t threshold, float scale) {                   \
-    for (std::int64_t i = begin; i < end; ++i) {                                               \
-      const bool keep = hash32(seed, static_cast<std::uint64_t>(i)) < threshold;               \
-      m[i] = keep ? 1 : 0;                                                                     \
-      y[i] = keep ? x[i] * scale : 0.0f;                                                       \
-    }                                                                                          \
-  }                                                                                            \
-  attr void dropout_mask_##suffix(std::uint8_t* m, std::int64_t begin, std::int64_t end,       \
-                                  std::uint64_t seed, std::uint32_t threshold) {               \
-    for (std::int64_t i = begin; i < end; ++i)                                                 \
-      m[i] = hash32(seed, static_cast<std::uint64_t>(i)) < threshold ? 1 : 0;                  \
-  }                                                                                            \
-  attr void masked_scale_##suffix(const float* g, const std::uint8_t* m, float* out,           \
-                                  std::int64_t begin, std::int64_t end, float scale) {         \
-    for (std::int64_t i = begin; i < end; ++i) out[i] = m[i] != 0 ? g[i] * scale : 0.0f;       \
+// The scalar loops: CPUs without AVX-512, and the reference the vector kernels are tested on.
+void dropout_forward_generic(const float* x, float* y, std::uint8_t* m, std::int64_t begin,
+                             std::int64_t end, std::uint64_t seed, std::uint32_t threshold,
+                             float scale) {
+  for (std::int64_t i = begin; i < end; ++i) {
+    const bool keep = hash32(seed, static_cast<std::uint64_t>(i)) < threshold;
+    m[i] = keep ? 1 : 0;
+    y[i] = keep ? x[i] * scale : 0.0f;
+  }
+}
+
+void dropout_mask_generic(std::uint8_t* m, std::int64_t begin, std::int64_t end, std::uint64_t seed,
+                          std::uint32_t threshold) {
+  for (std::int64_t i = begin; i < end; ++i)
+    m[i] = hash32(seed, static_cast<std::uint64_t>(i)) < threshold ? 1 : 0;
+}
+
+void masked_scale_generic(const float* g, const std::uint8_t* m, float* out, std::int64_t begin,
+                          std::int64_t end, float scale) {
+  for (std::int64_t i = begin; i < end; ++i) out[i] = m[i] != 0 ? g[i] * scale : 0.0f;
+}
+
+#ifdef DPLAN_X86_KERNELS
+#define DPLAN_AVX512 __attribute__((target("avx512f,avx512dq,avx512bw,avx512vl")))
+
+// The keep decisions of 16 consecutive elements, hash32 of eight 64-bit lanes at a time (the
+// scalar loop does not vectorise its 64-bit multiplies: 2 ns an element, most of a dropout).
+class KeepMask16 {
+ public:
+  DPLAN_AVX512 KeepMask16(std::uint64_t seed, std::int64_t begin, std::uint32_t threshold)
+      : threshold_(_mm512_set1_epi64(static_cast<long long>(threshold))) {
+    // SplitMix64's state for element i is seed + i G, advanced by G before the mix.
+    const __m512i lanes = _mm512_setr_epi64(1, 2, 3, 4, 5, 6, 7, 8);
+    const __m512i first = _mm512_set1_epi64(
+        static_cast<long long>(seed + static_cast<std::uint64_t>(begin) * kGolden));
+    lo_ = _mm512_add_epi64(
+        first, _mm512_mullo_epi64(lanes, _mm512_set1_epi64(static_cast<long long>(kGolden))));
+    hi_ = _mm512_add_epi64(lo_, _mm512_set1_epi64(static_cast<long long>(8 * kGolden)));
   }
 
-DPLAN_DROPOUT_KERNELS(generic, )
-#ifdef DPLAN_X86_KERNELS
-DPLAN_DROPOUT_KERNELS(avx512, __attribute__((target("avx512f,avx512dq,avx512bw,avx512vl"))))
+  /// The next 16 decisions (bit j: element begin + 16 k + j is kept, at the k-th call).
+  DPLAN_AVX512 __mmask16 next() {
+    const auto m = static_cast<__mmask16>(keep8(lo_) | (static_cast<unsigned>(keep8(hi_)) << 8U));
+    const __m512i step = _mm512_set1_epi64(static_cast<long long>(16 * kGolden));
+    lo_ = _mm512_add_epi64(lo_, step);
+    hi_ = _mm512_add_epi64(hi_, step);
+    return m;
+  }
+
+ private:
+  static constexpr std::uint64_t kGolden = 0x9E3779B97F4A7C15ULL;
+
+  // splitmix64's mix of each lane, its high 32 bits compared with the threshold.
+  DPLAN_AVX512 __mmask8 keep8(__m512i z) const {
+    z = _mm512_mullo_epi64(_mm512_xor_si512(z, _mm512_srli_epi64(z, 30)),
+                           _mm512_set1_epi64(static_cast<long long>(0xBF58476D1CE4E5B9ULL)));
+    z = _mm512_mullo_epi64(_mm512_xor_si512(z, _mm512_srli_epi64(z, 27)),
+                           _mm512_set1_epi64(static_cast<long long>(0x94D049BB133111EBULL)));
+    z = _mm512_xor_si512(z, _mm512_srli_epi64(z, 31));
+    return _mm512_cmplt_epu64_mask(_mm512_srli_epi64(z, 32), threshold_);
+  }
+
+  __m512i threshold_;
+  __m512i lo_, hi_;
+};
+
+constexpr std::int64_t kFloatLanes = 16;  // floats per AVX-512 register
+
+DPLAN_AVX512 inline __mmask16 tail_mask(std::int64_t left) {
+  return static_cast<__mmask16>(left >= kFloatLanes ? 0xFFFFU
+                                                    : (1U << static_cast<unsigned>(left)) - 1U);
+}
+
+DPLAN_AVX512 void dropout_forward_avx512(const float* x, float* y, std::uint8_t* m,
+                                         std::int64_t begin, std::int64_t end, std::uint64_t seed,
+                                         std::uint32_t threshold, float scale) {
+  KeepMask16 keep(seed, begin, threshold);
+  const __m512 s = _mm512_set1_ps(scale);
+  for (std::int64_t i = begin; i < end; i += kFloatLanes) {
+    const __mmask16 lanes = tail_mask(end - i);
+    const __mmask16 k = keep.next();
+    _mm512_mask_storeu_ps(y + i, lanes,
+                          _mm512_maskz_mul_ps(k, _mm512_maskz_loadu_ps(lanes, x + i), s));
+    _mm_mask_storeu_epi8(m + i, lanes, _mm_maskz_set1_epi8(k, 1));
+  }
+}
+
+DPLAN_AVX512 void masked_scale_avx512(const float* g, const std::uint8_t* m, float* out,
+                                      std::int64_t begin, std::int64_t end, float scale) {
+  const __m512 s = _mm512_set1_ps(scale);
+  for (std::int64_t i = begin; i < end; i += kFloatLanes) {
+    const __mmask16 lanes = tail_mask(end - i);
+    const __mmask16 k = _mm_test_epi8_mask(_mm_maskz_loadu_epi8(lanes, m + i), _mm_set1_epi8(1));
+    _mm512_mask_storeu_ps(out + i, lanes,
+                          _mm512_maskz_mul_ps(k, _mm512_maskz_loadu_ps(lanes, g + i), s));
+  }
+}
 #else
 // Other CPUs: the generic loops under the same names (has_avx512() is false there anyway).
-DPLAN_DROPOUT_KERNELS(avx512, )
+void dropout_forward_avx512(const float* x, float* y, std::uint8_t* m, std::int64_t begin,
+                            std::int64_t end, std::uint64_t seed, std::uint32_t threshold,
+                            float scale) {
+  dropout_forward_generic(x, y, m, begin, end, seed, threshold, scale);
+}
+void masked_scale_avx512(const float* g, const std::uint8_t* m, float* out, std::int64_t begin,
+                         std::int64_t end, float scale) {
+  masked_scale_generic(g, m, out, begin, end, scale);
+}
 #endif
-#undef DPLAN_DROPOUT_KERNELS
-// NOLINTEND(bugprone-macro-parentheses)
 
 bool has_avx512() {
 #ifdef DPLAN_X86_KERNELS
@@ -111,18 +189,6 @@ void masked_scale(const float* g, const std::uint8_t* m, float* out, std::int64_
   });
 }
 
-void dropout_mask_bytes(std::uint8_t* m, std::int64_t n, std::uint64_t seed,
-                        std::uint32_t threshold) {
-  const bool wide = has_avx512();
-  for_chunks(n, [&](std::int64_t b, std::int64_t e) {
-    if (wide) {
-      dropout_mask_avx512(m, b, e, seed, threshold);
-    } else {
-      dropout_mask_generic(m, b, e, seed, threshold);
-    }
-  });
-}
-
 class DropoutFunction : public torch::autograd::Function<DropoutFunction> {
  public:
   static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& x,
@@ -147,6 +213,137 @@ class DropoutFunction : public torch::autograd::Function<DropoutFunction> {
     masked_scale(g.data_ptr<float>(), mask.data_ptr<std::uint8_t>(), out.data_ptr<float>(),
                  g.numel(), static_cast<float>(ctx->saved_data["scale"].toDouble()));
     return {out, torch::Tensor(), torch::Tensor()};
+  }
+};
+
+// ---- GELU with its dropout ---------------------------------------------------------------------
+
+#ifdef DPLAN_X86_KERNELS
+// exp(x) to about 1 ulp (Cephes' expf: 2^n * (1 + r + r^2 p(r)), |r| <= ln2 / 2); scalef gives
+// 0 below the float range.
+DPLAN_AVX512 inline __m512 exp_ps(__m512 x) {
+  x = _mm512_max_ps(_mm512_min_ps(x, _mm512_set1_ps(88.72f)), _mm512_set1_ps(-104.0f));
+  const __m512 n = _mm512_roundscale_ps(_mm512_mul_ps(x, _mm512_set1_ps(1.44269504088896341f)),
+                                        _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  __m512 r = _mm512_fnmadd_ps(n, _mm512_set1_ps(0.693359375f), x);
+  r = _mm512_fnmadd_ps(n, _mm512_set1_ps(-2.12194440e-4f), r);
+  __m512 p = _mm512_set1_ps(1.9875691500e-4f);
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.3981999507e-3f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(8.3334519073e-3f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(4.1665795894e-2f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.6666665459e-1f));
+  p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(5.0000001201e-1f));
+  p = _mm512_fmadd_ps(p, _mm512_mul_ps(r, r), r);
+  return _mm512_scalef_ps(_mm512_add_ps(p, _mm512_set1_ps(1.0f)), n);
+}
+
+// Exact GELU y = x Phi(x) and its derivative Phi(x) + x phi(x), sharing one exp: erf as ATen's
+// vectorised CPU kernel computes it (Abramowitz and Stegun 7.1.26, |error| < 1.5e-7), whose
+// exp(-x^2 / 2) is also the density's.
+DPLAN_AVX512 inline void gelu_exact_ps(__m512 x, __m512* y, __m512* d) {
+  const __m512 a = _mm512_mul_ps(x, _mm512_set1_ps(0.70710678118654752f));
+  const __m512 t = _mm512_div_ps(
+      _mm512_set1_ps(1.0f),
+      _mm512_fmadd_ps(_mm512_set1_ps(0.3275911f), _mm512_abs_ps(a), _mm512_set1_ps(1.0f)));
+  __m512 r = _mm512_fmadd_ps(_mm512_set1_ps(1.061405429f), t, _mm512_set1_ps(-1.453152027f));
+  r = _mm512_fmadd_ps(r, t, _mm512_set1_ps(1.421413741f));
+  r = _mm512_fmadd_ps(r, t, _mm512_set1_ps(-0.284496736f));
+  r = _mm512_fmadd_ps(r, t, _mm512_set1_ps(0.254829592f));
+  const __m512 e = exp_ps(_mm512_mul_ps(_mm512_mul_ps(a, a), _mm512_set1_ps(-1.0f)));
+  const __m512 erf_abs = _mm512_fnmadd_ps(_mm512_mul_ps(r, t), e, _mm512_set1_ps(1.0f));
+  const __m512 sign = _mm512_and_ps(a, _mm512_set1_ps(-0.0f));
+  const __m512 erf = _mm512_or_ps(erf_abs, sign);
+  const __m512 cdf = _mm512_mul_ps(_mm512_set1_ps(0.5f), _mm512_add_ps(erf, _mm512_set1_ps(1.0f)));
+  *y = _mm512_mul_ps(x, cdf);
+  *d = _mm512_fmadd_ps(x, _mm512_mul_ps(e, _mm512_set1_ps(0.39894228040143268f)), cdf);
+}
+
+// tanh-approximate GELU y = x (1 + tanh u) / 2, u = b (x + k x^3), and its derivative
+// (1 + tanh u) / 2 + x (1 - tanh^2 u) b (1 + 3 k x^2) / 2; tanh |u| = (1 - e) / (1 + e),
+// e = exp(-2 |u|).
+DPLAN_AVX512 inline void gelu_tanh_ps(__m512 x, __m512* y, __m512* d) {
+  const __m512 b = _mm512_set1_ps(0.79788456080286536f), k = _mm512_set1_ps(0.044715f);
+  const __m512 one = _mm512_set1_ps(1.0f), half = _mm512_set1_ps(0.5f);
+  const __m512 x2 = _mm512_mul_ps(x, x);
+  const __m512 u = _mm512_mul_ps(b, _mm512_fmadd_ps(_mm512_mul_ps(k, x2), x, x));
+  const __m512 e = exp_ps(_mm512_mul_ps(_mm512_abs_ps(u), _mm512_set1_ps(-2.0f)));
+  const __m512 th_abs = _mm512_div_ps(_mm512_sub_ps(one, e), _mm512_add_ps(one, e));
+  const __m512 th = _mm512_or_ps(th_abs, _mm512_and_ps(u, _mm512_set1_ps(-0.0f)));
+  const __m512 h = _mm512_mul_ps(half, _mm512_add_ps(one, th));
+  *y = _mm512_mul_ps(x, h);
+  const __m512 du =
+      _mm512_mul_ps(b, _mm512_fmadd_ps(_mm512_mul_ps(_mm512_set1_ps(3.0f), k), x2, one));
+  const __m512 sech2 = _mm512_fnmadd_ps(th, th, one);
+  *d = _mm512_fmadd_ps(_mm512_mul_ps(_mm512_mul_ps(half, x), sech2), du, h);
+}
+
+// y = gelu(x) f, d = gelu'(x) f over [begin, end), f the keep factors (none: 1).
+// y = gelu(x) f, d = gelu'(x) f over [begin, end), f = scale where kept (no dropout: 1).
+template <bool kTanh, bool kDrop>
+DPLAN_AVX512 void gelu_block(const float* x, float* y, float* d, std::int64_t begin,
+                             std::int64_t end, std::uint64_t seed, std::uint32_t threshold,
+                             float scale) {
+  KeepMask16 keep(seed, begin, threshold);
+  const __m512 s = _mm512_set1_ps(scale);
+  for (std::int64_t i = begin; i < end; i += kFloatLanes) {
+    const __mmask16 lanes = tail_mask(end - i);
+    const __m512 xv = _mm512_maskz_loadu_ps(lanes, x + i);
+    __m512 yv, dv;
+    if (kTanh) {
+      gelu_tanh_ps(xv, &yv, &dv);
+    } else {
+      gelu_exact_ps(xv, &yv, &dv);
+    }
+    if (kDrop) {
+      const __mmask16 k = keep.next();
+      yv = _mm512_maskz_mul_ps(k, yv, s);
+      dv = _mm512_maskz_mul_ps(k, dv, s);
+    }
+    _mm512_mask_storeu_ps(y + i, lanes, yv);
+    _mm512_mask_storeu_ps(d + i, lanes, dv);
+  }
+}
+#undef DPLAN_AVX512
+
+void gelu_dropout_forward(const float* x, float* y, float* d, std::int64_t n, bool tanh, bool drop,
+                          std::uint64_t seed, std::uint32_t threshold, float scale) {
+  for_chunks(n, [&](std::int64_t b, std::int64_t e) {
+    if (tanh) {
+      (drop ? gelu_block<true, true> : gelu_block<true, false>)(x, y, d, b, e, seed, threshold,
+                                                                scale);
+    } else {
+      (drop ? gelu_block<false, true> : gelu_block<false, false>)(x, y, d, b, e, seed, threshold,
+                                                                  scale);
+    }
+  });
+}
+#else
+void gelu_dropout_forward(const float*, float*, float*, std::int64_t, bool, bool, std::uint64_t,
+                          std::uint32_t, float) {
+  TORCH_CHECK(false, "fused_gelu_dropout: needs an x86-64 CPU with AVX-512");
+}
+#endif
+
+class GeluDropoutFunction : public torch::autograd::Function<GeluDropoutFunction> {
+ public:
+  static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& x,
+                               bool tanh, double p, std::int64_t seed) {
+    const auto xc = x.contiguous();
+    auto y = torch::empty_like(xc);
+    auto d = torch::empty_like(xc);
+    const bool drop = p > 0.0;
+    gelu_dropout_forward(xc.data_ptr<float>(), y.data_ptr<float>(), d.data_ptr<float>(), xc.numel(),
+                         tanh, drop, static_cast<std::uint64_t>(seed),
+                         drop ? dropout_threshold(1.0 - p) : 0U,
+                         drop ? static_cast<float>(1.0 / (1.0 - p)) : 1.0f);
+    ctx->save_for_backward({d});
+    return y;
+  }
+
+  static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx,
+                                                 torch::autograd::variable_list grads) {
+    return {grads[0] * ctx->get_saved_variables()[0], torch::Tensor(), torch::Tensor(),
+            torch::Tensor()};
   }
 };
 
@@ -308,6 +505,16 @@ torch::Tensor small_bmm(const torch::Tensor& a, const torch::Tensor& b, bool tra
   return SmallBmmFunction::apply(a, b, trans_b, alpha);
 }
 
+bool fused_gelu_supported(const torch::Tensor& x) { return fused_supported(x) && has_avx512(); }
+
+torch::Tensor fused_gelu_dropout(const torch::Tensor& x, bool tanh, double p, std::uint64_t seed) {
+  TORCH_CHECK(x.is_cpu() && x.scalar_type() == torch::kFloat,
+              "fused_gelu_dropout: CPU float32 only, got ", x.options());
+  TORCH_CHECK(has_avx512(), "fused_gelu_dropout: needs AVX-512");
+  TORCH_CHECK(p >= 0.0 && p < 1.0, "fused_gelu_dropout: p = ", p, " outside [0, 1)");
+  return GeluDropoutFunction::apply(x, tanh, p, static_cast<std::int64_t>(seed));
+}
+
 bool fused_kernels() { return fused_flag().load(std::memory_order_relaxed); }
 void set_dropout_stream(std::uint64_t stream) {
   dropout_salt().store(stream, std::memory_order_relaxed);
@@ -341,7 +548,9 @@ torch::Tensor fused_dropout(const torch::Tensor& x, double p, std::uint64_t seed
 
 torch::Tensor reference_dropout(const torch::Tensor& x, double p, std::uint64_t seed) {
   auto mask = torch::empty({x.numel()}, x.options().dtype(torch::kUInt8).device(torch::kCPU));
-  dropout_mask_bytes(mask.data_ptr<std::uint8_t>(), x.numel(), seed, dropout_threshold(1.0 - p));
+  // The scalar hash: the fused kernels' vector hash is tested against it.
+  dropout_mask_generic(mask.data_ptr<std::uint8_t>(), 0, x.numel(), seed,
+                       dropout_threshold(1.0 - p));
   const auto keep = mask.view(x.sizes()).to(x.options());
   return x * keep / (1.0 - p);
 }

@@ -43,6 +43,15 @@ torch::Tensor fused_dropout(const torch::Tensor& x, double p, std::uint64_t seed
 /// The same values with ATen ops (mask materialised as a float tensor).
 torch::Tensor reference_dropout(const torch::Tensor& x, double p, std::uint64_t seed);
 
+/// GELU (exact, or tanh-approximate when `tanh`) followed by inverted dropout with probability
+/// p (p = 0: none), autograd-aware: forward is one pass that writes the output and keeps the
+/// derivative times the mask for backward, which is one multiply (ATen: GELU, its backward's
+/// erf and exp again, and the dropout's passes each way). The mask is fused_dropout's for the
+/// same seed. CPU float32 with fused_gelu_supported() (AVX-512); the caller keeps at::gelu and
+/// dropout otherwise.
+bool fused_gelu_supported(const torch::Tensor& x);
+torch::Tensor fused_gelu_dropout(const torch::Tensor& x, bool tanh, double p, std::uint64_t seed);
+
 /// Batched alpha * a @ b (trans_b: alpha * a @ b^T) for the attention's many small products,
 /// autograd-aware: a [Bt, M, K], b [Bt, K, N] (trans_b: [Bt, N, K]) -> [Bt, M, N]. ATen's CPU
 /// bmm dispatches one mm per batch entry, about 15 us each at the DiT's 11 x 32 x 11 (0.5

@@ -1,7 +1,8 @@
 // The fused training kernels (model/detail/fused_ops.hpp) against ATen: the counter-based
-// dropout (its rate, its independence of the thread count, forward and backward), the small
-// batched GEMM (every transpose, panel tails), and one training step of the whole network
-// with the kernels on and off: the gradients agree to 1e-4 relative.
+// dropout (its rate, its independence of the thread count, forward and backward), GELU with its
+// dropout (both flavours, forward and backward, the same masks), the small batched GEMM (every
+// transpose, panel tails), and one training step of the whole network with the kernels on and off:
+// the gradients agree to 1e-4 relative.
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
@@ -57,18 +58,58 @@ TEST(FusedDropout, MaskDoesNotDependOnTheThreadCount) {
   EXPECT_TRUE(torch::equal(one, two));
 }
 
+TEST(FusedGelu, MatchesAtenGeluAndTheDropoutForwardAndBackward) {
+  if (!detail::fused_gelu_supported(torch::zeros({1}))) GTEST_SKIP() << "no AVX-512 here";
+  auto gen = make_generator(5);
+  // Register tails (1, 17), a block tail (1,025), a chunk tail (70,001), a non-contiguous input;
+  // values out to +-12, where the density underflows and the erf saturates.
+  for (const bool tanh : {false, true}) {
+    for (const double p : {0.0, 0.1}) {
+      for (const auto& x0 : {torch::randn({1}, gen), torch::randn({17}, gen) * 4,
+                             torch::randn({1025}, gen) * 3, torch::randn({70001}, gen) * 4,
+                             torch::randn({40, 31}, gen).t() * 2, torch::linspace(-12, 12, 2001)}) {
+        auto x = x0.clone().requires_grad_();
+        const std::uint64_t seed = 99;
+        auto y = detail::fused_gelu_dropout(x, tanh, p, seed);
+        auto x2 = x0.clone().requires_grad_();
+        auto r = at::gelu(x2, tanh ? "tanh" : "none");
+        if (p > 0.0) r = detail::reference_dropout(r, p, seed);
+        const auto what = ::testing::Message()
+                          << "tanh " << tanh << " p " << p << " n " << x0.numel();
+        EXPECT_TRUE(all_close(y, r, 5e-6, 1e-6)) << what;
+        // The mask is fused_dropout's for the same seed (where GELU is clearly non-zero).
+        if (p > 0.0) {
+          auto drop = detail::fused_dropout(at::gelu(x0, tanh ? "tanh" : "none"), p, seed);
+          auto sel = x0.abs().gt(1e-3) & x0.abs().lt(5);
+          EXPECT_TRUE(
+              torch::equal(y.detach().ne(0).masked_select(sel), drop.ne(0).masked_select(sel)))
+              << what;
+        }
+        auto g = torch::randn(x0.sizes(), gen);
+        auto gx = torch::autograd::grad({y}, {x}, {g})[0];
+        auto gr = torch::autograd::grad({r}, {x2}, {g})[0];
+        EXPECT_TRUE(all_close(gx, gr, 1e-5, 1e-5)) << what;
+      }
+    }
+  }
+}
+
 TEST(SmallBmm, MatchesAtenForwardAndBackward) {
   if (!detail::small_bmm_supported(torch::zeros({1}))) GTEST_SKIP() << "no AVX-512 here";
   auto gen = make_generator(4);
   // (m, k, n): the DiT's 11 x 32 x 11 and 11 x 32 x 107, the fusion's 107 x 32 x 107, tails
   // on either side of a 16-float register and of the 128-column panel.
-  for (const auto& [m, k, n] : std::vector<std::array<std::int64_t, 3>>{
-           {11, 32, 11}, {11, 32, 107}, {107, 32, 107}, {1, 1, 1}, {5, 17, 16}, {3, 7, 129},
-           {2, 48, 300}}) {
+  for (const auto& [m, k, n] : std::vector<std::array<std::int64_t, 3>>{{11, 32, 11},
+                                                                        {11, 32, 107},
+                                                                        {107, 32, 107},
+                                                                        {1, 1, 1},
+                                                                        {5, 17, 16},
+                                                                        {3, 7, 129},
+                                                                        {2, 48, 300}}) {
     for (bool trans_b : {false, true}) {
       auto a = torch::randn({6, m, k}, gen).requires_grad_();
-      auto b = (trans_b ? torch::randn({6, n, k}, gen) : torch::randn({6, k, n}, gen))
-                   .requires_grad_();
+      auto b =
+          (trans_b ? torch::randn({6, n, k}, gen) : torch::randn({6, k, n}, gen)).requires_grad_();
       const double alpha = 0.3;
       auto y = detail::small_bmm(a, b, trans_b, alpha);
       auto a2 = a.detach().clone().requires_grad_(), b2 = b.detach().clone().requires_grad_();
@@ -105,7 +146,8 @@ std::vector<torch::Tensor> step_gradients(bool fused, torch::Tensor* loss) {
   loss->backward();
   std::vector<torch::Tensor> grads;
   for (const auto& p : m->named_parameters())
-    grads.push_back(p.value().grad().defined() ? p.value().grad().clone() : torch::zeros_like(p.value()));
+    grads.push_back(p.value().grad().defined() ? p.value().grad().clone()
+                                               : torch::zeros_like(p.value()));
   return grads;
 }
 
