@@ -50,7 +50,8 @@ AgentFusionEncoderImpl::AgentFusionEncoderImpl(const ModelConfig& c) {
   blocks = register_module("blocks", torch::nn::ModuleList());
   for (std::int64_t i = 0; i < c.encoder_depth; ++i) blocks->push_back(MixerBlock(tok, ch, p));
   norm = register_module("norm", make_layer_norm(ch));
-  emb_project = register_module("emb_project", Mlp(ch, c.hidden_dim, c.hidden_dim, Gelu::kExact, p));
+  emb_project =
+      register_module("emb_project", Mlp(ch, c.hidden_dim, c.hidden_dim, Gelu::kExact, p));
 }
 
 TokenGroup AgentFusionEncoderImpl::forward(const torch::Tensor& x) {
@@ -61,18 +62,18 @@ TokenGroup AgentFusionEncoderImpl::forward(const torch::Tensor& x) {
   const auto d = emb_project->fc2->weight.size(0);
   auto current = x.select(2, v - 1);  // [B, P, 11]
   auto pos = torch::cat({current.slice(-1, 0, 4), type_code(x, b, p, 0)}, -1);
-  auto feat = x.slice(-1, 0, 8);      // [B, P, V, 8]
-  auto frame_invalid = all_zero(feat);                      // [B, P, V]
-  auto invalid = frame_invalid.all(-1);                     // [B, P]
+  auto feat = x.slice(-1, 0, 8);         // [B, P, V, 8]
+  auto frame_invalid = all_zero(feat);   // [B, P, V]
+  auto invalid = frame_invalid.all(-1);  // [B, P]
   auto valid = valid_index(invalid);
   auto out = torch::zeros({b * p, d}, x.options());
   if (valid.size(0) > 0) {
-    auto items = torch::cat({feat, frame_invalid.logical_not().to(x.scalar_type()).unsqueeze(-1)},
-                            -1)
-                     .reshape({b * p, v, 9})
-                     .index_select(0, valid)
-                     .permute({1, 0, 2})
-                     .contiguous();  // [V, N, 9]
+    auto items =
+        torch::cat({feat, frame_invalid.logical_not().to(x.scalar_type()).unsqueeze(-1)}, -1)
+            .reshape({b * p, v, 9})
+            .index_select(0, valid)
+            .permute({1, 0, 2})
+            .contiguous();  // [V, N, 9]
     auto pooled = mixer_stack(items, channel_pre_project, token_pre_project, blocks);
     auto type = current.slice(-1, 8, 11).reshape({b * p, 3}).index_select(0, valid);
     pooled = pooled + type_emb->forward(type);
@@ -84,9 +85,9 @@ TokenGroup AgentFusionEncoderImpl::forward(const torch::Tensor& x) {
 // ---- static objects --------------------------------------------------------------------------
 
 StaticFusionEncoderImpl::StaticFusionEncoderImpl(const ModelConfig& c) : hidden_dim(c.hidden_dim) {
-  projection = register_module(
-      "projection", Mlp(c.static_objects_state_dim, c.hidden_dim, c.hidden_dim, Gelu::kExact,
-                        c.encoder_drop_path_rate));
+  projection =
+      register_module("projection", Mlp(c.static_objects_state_dim, c.hidden_dim, c.hidden_dim,
+                                        Gelu::kExact, c.encoder_drop_path_rate));
 }
 
 TokenGroup StaticFusionEncoderImpl::forward(const torch::Tensor& x) {
@@ -98,7 +99,8 @@ TokenGroup StaticFusionEncoderImpl::forward(const torch::Tensor& x) {
   auto valid = valid_index(invalid);
   auto out = torch::zeros({b * p, hidden_dim}, x.options());
   if (valid.size(0) > 0) {
-    out = out.index_copy(0, valid, projection->forward(x.reshape({b * p, s}).index_select(0, valid)));
+    out =
+        out.index_copy(0, valid, projection->forward(x.reshape({b * p, s}).index_select(0, valid)));
   }
   return {out.view({b, p, hidden_dim}), invalid, pos};
 }
@@ -117,7 +119,8 @@ LaneFusionEncoderImpl::LaneFusionEncoderImpl(const ModelConfig& c) : lane_len(c.
   blocks = register_module("blocks", torch::nn::ModuleList());
   for (std::int64_t i = 0; i < c.encoder_depth; ++i) blocks->push_back(MixerBlock(tok, ch, p));
   norm = register_module("norm", make_layer_norm(ch));
-  emb_project = register_module("emb_project", Mlp(ch, c.hidden_dim, c.hidden_dim, Gelu::kExact, p));
+  emb_project =
+      register_module("emb_project", Mlp(ch, c.hidden_dim, c.hidden_dim, Gelu::kExact, p));
 }
 
 TokenGroup LaneFusionEncoderImpl::forward(const torch::Tensor& lanes,
@@ -169,9 +172,10 @@ torch::Tensor SelfAttentionBlockImpl::forward(const torch::Tensor& x,
                                               const torch::Tensor& key_padding_mask) {
   RECORD_USER_SCOPE("dplan/encoder/fusion_block");
   // Keys and values are the un-normalized x (official quirk).
-  auto h = x + drop_path(attn->forward(norm1->forward(x), x, key_padding_mask), drop_path_rate,
-                         is_training());
-  return h + drop_path(mlp->forward(norm2->forward(h)), drop_path_rate, is_training());
+  auto h = x + drop_path(attn->forward(layer_norm(norm1, x, is_training()), x, key_padding_mask),
+                         drop_path_rate, is_training());
+  return h + drop_path(mlp->forward(layer_norm(norm2, h, is_training())), drop_path_rate,
+                       is_training());
 }
 
 FusionEncoderImpl::FusionEncoderImpl(const ModelConfig& c) {
@@ -200,8 +204,9 @@ torch::Tensor FusionEncoderImpl::forward(const torch::Tensor& tokens,
   // when token 0 is padded (that key is the one left unmasked), else it is masked.
   auto valid = token_mask[0].logical_not().nonzero().squeeze(1);
   const auto nv = valid.size(0);
-  auto compact = torch::cat({tokens[0].index_select(0, valid), torch::zeros({1, d}, tokens.options())})
-                     .unsqueeze(0);  // [1, nv + 1, D]
+  auto compact =
+      torch::cat({tokens[0].index_select(0, valid), torch::zeros({1, d}, tokens.options())})
+          .unsqueeze(0);  // [1, nv + 1, D]
   auto compact_mask = torch::zeros({1, nv + 1}, token_mask.options());
   compact_mask[0][nv] = token_mask[0][0].logical_not();
   auto y = run(compact, compact_mask)[0];  // [nv + 1, D]
@@ -225,8 +230,8 @@ EncoderOutput EncoderImpl::forward(const ModelInputs& in) {
   auto s = static_encoder->forward(in.static_objects);
   auto l = lane_encoder->forward(in.lanes, in.lanes_speed_limit, in.lanes_has_speed_limit);
   auto tokens = torch::cat({n.encoding, s.encoding, l.encoding}, 1);  // [B, 107, D]
-  auto pos = torch::cat({n.pos, s.pos, l.pos}, 1);                     // [B, 107, 7]
-  auto mask = torch::cat({n.mask, s.mask, l.mask}, 1);                 // [B, 107]
+  auto pos = torch::cat({n.pos, s.pos, l.pos}, 1);                    // [B, 107, 7]
+  auto mask = torch::cat({n.mask, s.mask, l.mask}, 1);                // [B, 107]
   // The position embedding of padded tokens is 0, not pos_emb's bias.
   tokens = tokens + pos_emb->forward(pos).masked_fill(mask.unsqueeze(-1), 0.0);
   return {fusion->forward(tokens, mask), mask};

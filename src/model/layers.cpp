@@ -129,6 +129,14 @@ torch::Tensor MlpImpl::forward_tokens(const torch::Tensor& x) {
 // ---- MixerBlock
 // ----------------------------------------------------------------------------------
 
+torch::Tensor layer_norm(const torch::nn::LayerNorm& norm, const torch::Tensor& x, bool training) {
+  if (training && at::GradMode::is_enabled() && norm->options.elementwise_affine() &&
+      detail::fused_layer_norm_supported(x)) {
+    return detail::fused_layer_norm(x, norm->weight, norm->bias, norm->options.eps());
+  }
+  return norm.ptr()->forward(x);
+}
+
 torch::nn::LayerNorm make_layer_norm(std::int64_t dim) {
   return torch::nn::LayerNorm(
       torch::nn::LayerNormOptions({dim}).eps(1e-5).elementwise_affine(true));
@@ -144,18 +152,18 @@ MixerBlockImpl::MixerBlockImpl(std::int64_t tokens, std::int64_t channels, doubl
 
 torch::Tensor MixerBlockImpl::token_mix(const torch::Tensor& x) {
   const auto t = x.size(0), n = x.size(1), c = x.size(2);
-  auto y = norm1->forward(x).view({t, n * c});
+  auto y = layer_norm(norm1, x, is_training()).view({t, n * c});
   return x + tokens_mlp->forward_tokens(y).view({t, n, c});
 }
 
 torch::Tensor MixerBlockImpl::forward(const torch::Tensor& x) {
   auto h = token_mix(x);
-  return h + channels_mlp->forward(norm2->forward(h));
+  return h + channels_mlp->forward(layer_norm(norm2, h, is_training()));
 }
 
 torch::Tensor MixerBlockImpl::forward_mean(const torch::Tensor& x) {
   auto h = token_mix(x);
-  if (is_training()) return (h + channels_mlp->forward(norm2->forward(h))).mean(0);
+  if (is_training()) return (h + channels_mlp->forward(layer_norm(norm2, h, true))).mean(0);
   // mean_t(h + fc2(a_t)) = mean_t(h) + fc2(mean_t(a_t)): fc2 is affine and dropout is off.
   auto a = channels_mlp->forward_hidden(norm2->forward(h));
   return h.mean(0) + channels_mlp->fc2->forward(a.mean(0));

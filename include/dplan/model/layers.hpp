@@ -183,6 +183,9 @@ TORCH_MODULE(MultiheadAttention);
 
 /// LayerNorm with the official eps (1e-5) and affine parameters.
 torch::nn::LayerNorm make_layer_norm(std::int64_t dim);
+/// norm(x); in training with autograd on an AVX-512 CPU through the fused kernel
+/// (model/detail/fused_ops.hpp) where the last dimension is a multiple of 16.
+torch::Tensor layer_norm(const torch::nn::LayerNorm& norm, const torch::Tensor& x, bool training);
 
 /// A plain container module, used where the official code nests modules without a class of
 /// its own (nn.Sequential indices such as `adaLN_modulation.1`, `t_embedder.mlp.2`).

@@ -347,6 +347,129 @@ class GeluDropoutFunction : public torch::autograd::Function<GeluDropoutFunction
   }
 };
 
+// ---- LayerNorm ---------------------------------------------------------------------------------
+
+#ifdef DPLAN_X86_KERNELS
+#define DPLAN_AVX512 __attribute__((target("avx512f,avx512dq,avx512bw,avx512vl")))
+
+// Rows [r0, r1) of y = (x - mean) rstd w + b over the last dimension c (a multiple of 16); the
+// row statistics two-pass in registers and L1, kept for backward.
+DPLAN_AVX512 void layer_norm_rows(const float* x, const float* w, const float* b, float* y,
+                                  float* mean, float* rstd, std::int64_t c, std::int64_t r0,
+                                  std::int64_t r1, float eps) {
+  const float inv_c = 1.0f / static_cast<float>(c);
+  for (std::int64_t r = r0; r < r1; ++r) {
+    const float* xr = x + r * c;
+    __m512 s = _mm512_setzero_ps();
+    for (std::int64_t j = 0; j < c; j += kFloatLanes) s = _mm512_add_ps(s, _mm512_loadu_ps(xr + j));
+    const float mu = _mm512_reduce_add_ps(s) * inv_c;
+    const __m512 m = _mm512_set1_ps(mu);
+    __m512 v = _mm512_setzero_ps();
+    for (std::int64_t j = 0; j < c; j += kFloatLanes) {
+      const __m512 d = _mm512_sub_ps(_mm512_loadu_ps(xr + j), m);
+      v = _mm512_fmadd_ps(d, d, v);
+    }
+    const float rs = 1.0f / std::sqrt(_mm512_reduce_add_ps(v) * inv_c + eps);
+    const __m512 rv = _mm512_set1_ps(rs);
+    float* yr = y + r * c;
+    for (std::int64_t j = 0; j < c; j += kFloatLanes) {
+      const __m512 xh = _mm512_mul_ps(_mm512_sub_ps(_mm512_loadu_ps(xr + j), m), rv);
+      _mm512_storeu_ps(yr + j, _mm512_fmadd_ps(xh, _mm512_loadu_ps(w + j), _mm512_loadu_ps(b + j)));
+    }
+    mean[r] = mu;
+    rstd[r] = rs;
+  }
+}
+
+// Rows [r0, r1) of dx = rstd (g w - mean(g w) - xhat mean(g w xhat)), and their sums of g xhat
+// and g added into dw and db.
+DPLAN_AVX512 void layer_norm_backward_rows(const float* g, const float* x, const float* w,
+                                           const float* mean, const float* rstd, float* dx,
+                                           float* dw, float* db, std::int64_t c, std::int64_t r0,
+                                           std::int64_t r1) {
+  const float inv_c = 1.0f / static_cast<float>(c);
+  for (std::int64_t r = r0; r < r1; ++r) {
+    const float* gr = g + r * c;
+    const float* xr = x + r * c;
+    const __m512 m = _mm512_set1_ps(mean[r]), rv = _mm512_set1_ps(rstd[r]);
+    __m512 s1 = _mm512_setzero_ps(), s2 = _mm512_setzero_ps();
+    for (std::int64_t j = 0; j < c; j += kFloatLanes) {
+      const __m512 gv = _mm512_loadu_ps(gr + j);
+      const __m512 xh = _mm512_mul_ps(_mm512_sub_ps(_mm512_loadu_ps(xr + j), m), rv);
+      const __m512 gw = _mm512_mul_ps(gv, _mm512_loadu_ps(w + j));
+      s1 = _mm512_add_ps(s1, gw);
+      s2 = _mm512_fmadd_ps(gw, xh, s2);
+      _mm512_storeu_ps(dw + j, _mm512_fmadd_ps(gv, xh, _mm512_loadu_ps(dw + j)));
+      _mm512_storeu_ps(db + j, _mm512_add_ps(gv, _mm512_loadu_ps(db + j)));
+    }
+    const __m512 a1 = _mm512_set1_ps(_mm512_reduce_add_ps(s1) * inv_c);
+    const __m512 a2 = _mm512_set1_ps(_mm512_reduce_add_ps(s2) * inv_c);
+    float* dr = dx + r * c;
+    for (std::int64_t j = 0; j < c; j += kFloatLanes) {
+      const __m512 xh = _mm512_mul_ps(_mm512_sub_ps(_mm512_loadu_ps(xr + j), m), rv);
+      const __m512 gw = _mm512_mul_ps(_mm512_loadu_ps(gr + j), _mm512_loadu_ps(w + j));
+      _mm512_storeu_ps(
+          dr + j, _mm512_mul_ps(rv, _mm512_sub_ps(_mm512_sub_ps(gw, a1), _mm512_mul_ps(xh, a2))));
+    }
+  }
+}
+#undef DPLAN_AVX512
+#else
+void layer_norm_rows(const float*, const float*, const float*, float*, float*, float*, std::int64_t,
+                     std::int64_t, std::int64_t, float) {
+  TORCH_CHECK(false, "fused_layer_norm: needs an x86-64 CPU with AVX-512");
+}
+void layer_norm_backward_rows(const float*, const float*, const float*, const float*, const float*,
+                              float*, float*, float*, std::int64_t, std::int64_t, std::int64_t) {
+  TORCH_CHECK(false, "fused_layer_norm: needs an x86-64 CPU with AVX-512");
+}
+#endif
+
+// Rows per parallel chunk; dw and db are summed per chunk, then over chunks in order.
+constexpr std::int64_t kNormRows = 256;
+
+class LayerNormFunction : public torch::autograd::Function<LayerNormFunction> {
+ public:
+  static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& x,
+                               const torch::Tensor& weight, const torch::Tensor& bias, double eps) {
+    const auto xc = x.contiguous();
+    const auto w = weight.contiguous(), b = bias.contiguous();
+    const std::int64_t c = xc.size(-1), rows = xc.numel() / c;
+    auto y = torch::empty_like(xc);
+    auto mean = torch::empty({rows}, xc.options()), rstd = torch::empty({rows}, xc.options());
+    at::parallel_for(0, rows, kNormRows, [&](std::int64_t r0, std::int64_t r1) {
+      layer_norm_rows(xc.data_ptr<float>(), w.data_ptr<float>(), b.data_ptr<float>(),
+                      y.data_ptr<float>(), mean.data_ptr<float>(), rstd.data_ptr<float>(), c, r0,
+                      r1, static_cast<float>(eps));
+    });
+    ctx->save_for_backward({xc, w, mean, rstd});
+    return y;
+  }
+
+  static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx,
+                                                 torch::autograd::variable_list grads) {
+    const auto saved = ctx->get_saved_variables();
+    const auto& x = saved[0];
+    const auto& w = saved[1];
+    const auto g = grads[0].contiguous();
+    const std::int64_t c = x.size(-1), rows = x.numel() / c;
+    const std::int64_t chunks = (rows + kNormRows - 1) / kNormRows;
+    auto dx = torch::empty_like(x);
+    auto partial = torch::zeros({chunks, 2, c}, x.options());  // per chunk: dw, db
+    at::parallel_for(0, chunks, 1, [&](std::int64_t k0, std::int64_t k1) {
+      for (std::int64_t k = k0; k < k1; ++k) {
+        float* p = partial.data_ptr<float>() + k * 2 * c;
+        layer_norm_backward_rows(g.data_ptr<float>(), x.data_ptr<float>(), w.data_ptr<float>(),
+                                 saved[2].data_ptr<float>(), saved[3].data_ptr<float>(),
+                                 dx.data_ptr<float>(), p, p + c, c, k * kNormRows,
+                                 std::min(rows, (k + 1) * kNormRows));
+      }
+    });
+    auto sums = partial.sum(0);
+    return {dx, sums[0], sums[1], torch::Tensor()};
+  }
+};
+
 #ifdef DPLAN_X86_KERNELS
 // ---- small batched GEMM ------------------------------------------------------------------------
 
@@ -513,6 +636,22 @@ torch::Tensor fused_gelu_dropout(const torch::Tensor& x, bool tanh, double p, st
   TORCH_CHECK(has_avx512(), "fused_gelu_dropout: needs AVX-512");
   TORCH_CHECK(p >= 0.0 && p < 1.0, "fused_gelu_dropout: p = ", p, " outside [0, 1)");
   return GeluDropoutFunction::apply(x, tanh, p, static_cast<std::int64_t>(seed));
+}
+
+bool fused_layer_norm_supported(const torch::Tensor& x) {
+  return fused_supported(x) && has_avx512() && x.dim() >= 1 && x.size(-1) > 0 &&
+         x.size(-1) % 16 == 0 && x.numel() > 0;
+}
+
+torch::Tensor fused_layer_norm(const torch::Tensor& x, const torch::Tensor& weight,
+                               const torch::Tensor& bias, double eps) {
+  TORCH_CHECK(fused_layer_norm_supported(x), "fused_layer_norm: CPU float32 with the last ",
+              "dimension a multiple of 16 and AVX-512, got ", x.sizes(), " ", x.options());
+  TORCH_CHECK(weight.dim() == 1 && weight.size(0) == x.size(-1) && bias.sizes() == weight.sizes() &&
+                  weight.scalar_type() == torch::kFloat && bias.scalar_type() == torch::kFloat,
+              "fused_layer_norm: weight and bias of ", x.size(-1), " floats, got ", weight.sizes(),
+              " and ", bias.sizes());
+  return LayerNormFunction::apply(x, weight, bias, eps);
 }
 
 bool fused_kernels() { return fused_flag().load(std::memory_order_relaxed); }

@@ -52,6 +52,14 @@ torch::Tensor reference_dropout(const torch::Tensor& x, double p, std::uint64_t 
 bool fused_gelu_supported(const torch::Tensor& x);
 torch::Tensor fused_gelu_dropout(const torch::Tensor& x, bool tanh, double p, std::uint64_t seed);
 
+/// torch::nn::LayerNorm over the last dimension with its affine weight and bias, autograd-aware:
+/// one pass over each row forward (statistics in registers) and one backward, where ATen's CPU
+/// kernels take several per row. CPU float32, the last dimension a multiple of 16, AVX-512
+/// (fused_layer_norm_supported()); the caller keeps the module's forward otherwise.
+bool fused_layer_norm_supported(const torch::Tensor& x);
+torch::Tensor fused_layer_norm(const torch::Tensor& x, const torch::Tensor& weight,
+                               const torch::Tensor& bias, double eps);
+
 /// Batched alpha * a @ b (trans_b: alpha * a @ b^T) for the attention's many small products,
 /// autograd-aware: a [Bt, M, K], b [Bt, K, N] (trans_b: [Bt, N, K]) -> [Bt, M, N]. ATen's CPU
 /// bmm dispatches one mm per batch entry, about 15 us each at the DiT's 11 x 32 x 11 (0.5

@@ -94,6 +94,35 @@ TEST(FusedGelu, MatchesAtenGeluAndTheDropoutForwardAndBackward) {
   }
 }
 
+TEST(FusedLayerNorm, MatchesAtenForwardAndBackward) {
+  if (!detail::fused_layer_norm_supported(torch::zeros({16}))) GTEST_SKIP() << "no AVX-512 here";
+  auto gen = make_generator(6);
+  // The Mixers' 64 and 128 channels, one 16-float register, more rows than one parallel chunk
+  // (256) with a partial last chunk, a non-contiguous input, an offset far from zero.
+  for (const auto& x0 :
+       {torch::randn({3, 5, 64}, gen), torch::randn({700, 128}, gen) * 3 + 5,
+        torch::randn({1, 16}, gen), torch::randn({64, 40}, gen).t().reshape({40, 64}),
+        torch::randn({33, 20, 32}, gen).transpose(0, 1)}) {
+    const auto c = x0.size(-1);
+    auto w = torch::randn({c}, gen), b = torch::randn({c}, gen);
+    auto x = x0.clone().requires_grad_(), wf = w.clone().requires_grad_(),
+         bf = b.clone().requires_grad_();
+    auto y = detail::fused_layer_norm(x, wf, bf, 1e-5);
+    auto x2 = x0.clone().requires_grad_(), w2 = w.clone().requires_grad_(),
+         b2 = b.clone().requires_grad_();
+    auto r = at::layer_norm(x2, {c}, w2, b2, 1e-5);
+    const auto what = ::testing::Message() << x0.sizes();
+    EXPECT_TRUE(all_close(y, r, 1e-5, 1e-5)) << what;
+    auto g = torch::randn(x0.sizes(), gen);
+    auto gf = torch::autograd::grad({y}, {x, wf, bf}, {g});
+    auto gr = torch::autograd::grad({r}, {x2, w2, b2}, {g});
+    for (int i = 0; i < 3; ++i) {
+      const double scale = gr[i].abs().max().item<double>();
+      EXPECT_LT(test::max_abs_diff(gf[i], gr[i]), 1e-5 * scale) << what << " input " << i;
+    }
+  }
+}
+
 TEST(SmallBmm, MatchesAtenForwardAndBackward) {
   if (!detail::small_bmm_supported(torch::zeros({1}))) GTEST_SKIP() << "no AVX-512 here";
   auto gen = make_generator(4);
