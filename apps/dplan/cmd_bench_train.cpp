@@ -23,16 +23,21 @@ struct BenchTrainOptions {
 
 nlohmann::json rows_json(const std::vector<train::ProfileRow>& rows) {
   nlohmann::json a = nlohmann::json::array();
-  for (const auto& row : rows)
+  for (const auto& row : rows) {
     a.push_back({{"name", row.name}, {"ms", row.ms}, {"calls", row.calls}});
+    if (row.gflops > 0) a.back()["gflops"] = row.gflops;
+  }
   return a;
 }
 
 nlohmann::json profile_json(const train::TrainProfile& p) {
-  return {
-      {"profiled_step_ms", p.profiled_step_ms}, {"phases", rows_json(p.phases)},
-      {"scopes", rows_json(p.scopes)},          {"forward_ops", rows_json(p.forward_ops)},
-      {"scope_ops", rows_json(p.scope_ops)},    {"backward_nodes", rows_json(p.backward_nodes)}};
+  return {{"profiled_step_ms", p.profiled_step_ms},
+          {"phases", rows_json(p.phases)},
+          {"scopes", rows_json(p.scopes)},
+          {"forward_ops", rows_json(p.forward_ops)},
+          {"scope_ops", rows_json(p.scope_ops)},
+          {"backward_nodes", rows_json(p.backward_nodes)},
+          {"gemms", rows_json(p.gemms)}};
 }
 
 // Markdown tables, ready for docs/training.md.
@@ -55,6 +60,13 @@ std::string profile_markdown(const train::TrainBenchResult& r) {
       p.profiled_step_ms, r.median_step_ms);
   table("Forward: outermost ATen operators", p.forward_ops, p.profiled_step_ms);
   table("Forward: operators per module", p.scope_ops, p.profiled_step_ms);
+  s += fmt::format(
+      "\nMatrix products by operand shapes (forward and backward; GEMM rate now {:.0f} "
+      "GFLOP/s):\n\n| | ms per step | share | calls per step | GFLOP/s |\n|---|---|---|---|---|\n",
+      r.gemm_gflops);
+  for (const auto& row : p.gemms)
+    s += fmt::format("| {} | {:.1f} | {:.0f}% | {:g} | {:.0f} |\n", row.name, row.ms,
+                     100.0 * row.ms / r.median_step_ms, row.calls, row.gflops);
   return s;
 }
 

@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstring>
 #include <functional>
 #include <map>
 #include <numeric>
@@ -129,6 +130,78 @@ std::map<std::string, Acc> time_scopes(const std::function<void()>& body) {
   at::removeCallback(handle);
   timed_scopes = nullptr;
   return out;
+}
+
+// The matrix products by shape (aten::mm and aten::addmm, forward and backward) with the rate
+// each reaches, through a callback on ATen operators that reads their inputs' sizes (a pass of
+// its own: the callback sees every operator).
+struct GemmContext : at::ObserverContext {
+  Clock::time_point t0;
+  std::string key;
+  double flops = 0.0;
+};
+struct GemmAcc {
+  double us = 0.0, flops = 0.0;
+  int calls = 0;
+};
+thread_local std::map<std::string, GemmAcc>* timed_gemms = nullptr;
+
+std::string size_text(const at::Tensor& t) {
+  std::string s;
+  for (std::int64_t i = 0; i < t.dim(); ++i) s += (i ? "x" : "") + std::to_string(t.size(i));
+  return s;
+}
+
+std::unique_ptr<at::ObserverContext> gemm_start(const at::RecordFunction& fn) {
+  const bool mm = std::strcmp(fn.name(), "aten::mm") == 0;
+  if (timed_gemms == nullptr || (!mm && std::strcmp(fn.name(), "aten::addmm") != 0)) return nullptr;
+  const auto inputs = fn.inputs();
+  const std::size_t first = mm ? 0 : 1;  // addmm(bias, a, b, ...)
+  if (inputs.size() < first + 2 || !inputs[first].isTensor() || !inputs[first + 1].isTensor())
+    return nullptr;
+  const auto& a = inputs[first].toTensor();
+  const auto& b = inputs[first + 1].toTensor();
+  if (a.dim() != 2 || b.dim() != 2) return nullptr;
+  auto c = std::make_unique<GemmContext>();
+  c->key = fmt::format("{} [{}] x [{}]", mm ? "mm" : "addmm", size_text(a), size_text(b));
+  c->flops = 2.0 * static_cast<double>(a.size(0) * a.size(1)) * static_cast<double>(b.size(1));
+  c->t0 = Clock::now();
+  return c;
+}
+
+void gemm_end(const at::RecordFunction& /*fn*/, at::ObserverContext* ctx) {
+  if (timed_gemms == nullptr || ctx == nullptr) return;
+  const auto* c = static_cast<GemmContext*>(ctx);
+  auto& a = (*timed_gemms)[c->key];
+  a.us += ms_since(c->t0) * 1e3;
+  a.flops += c->flops;
+  ++a.calls;
+}
+
+std::vector<ProfileRow> time_gemms(const std::function<void()>& body, int steps,
+                                   std::size_t limit) {
+  std::map<std::string, GemmAcc> acc;
+  timed_gemms = &acc;
+  const auto handle = at::addThreadLocalCallback(at::RecordFunctionCallback(&gemm_start, &gemm_end)
+                                                     .needsInputs(true)
+                                                     .scopes({at::RecordScope::FUNCTION}));
+  try {
+    body();
+  } catch (...) {
+    at::removeCallback(handle);
+    timed_gemms = nullptr;
+    throw;
+  }
+  at::removeCallback(handle);
+  timed_gemms = nullptr;
+  std::vector<ProfileRow> rows;
+  for (const auto& [name, a] : acc)
+    rows.push_back({name, a.us * 1e-3 / steps, static_cast<double>(a.calls) / steps,
+                    a.us > 0 ? a.flops / (a.us * 1e3) : 0.0});
+  std::sort(rows.begin(), rows.end(),
+            [](const ProfileRow& x, const ProfileRow& y) { return x.ms > y.ms; });
+  if (rows.size() > limit) rows.resize(limit);
+  return rows;
 }
 
 std::vector<ProfileRow> table(const std::map<std::string, Acc>& m, int steps, std::size_t limit) {
@@ -350,6 +423,12 @@ void profile_steps(BenchStep& one_step, const TrainBenchOptions& options,
   });
   summarise_ops(events, options.profile_steps, pr);
   pr.profiled_step_ms = total_ms / options.profile_steps;
+  const int gemm_first = first + 2 * options.profile_steps;
+  pr.gemms = time_gemms(
+      [&] {
+        for (int i = 0; i < options.profile_steps; ++i) (void)one_step(gemm_first + i);
+      },
+      options.profile_steps, 25);
 }
 
 }  // namespace

@@ -31,6 +31,7 @@ struct ProfileRow {
   std::string name;
   double ms = 0.0;
   double calls = 0.0;
+  double gflops = 0.0;  ///< the rate reached (gemms only)
 };
 
 /// Where a training step's time goes (`dplan bench train --profile`), per step:
@@ -42,9 +43,11 @@ struct ProfileRow {
 /// - forward_ops: ATen operators called outside any other operator in the forward pass, and
 ///   scope_ops: the same per innermost module scope ("dplan/decoder/dit_block aten::matmul"),
 ///   from further steps under libtorch's profiler, whose overhead inflates short operators
-///   (profiled_step_ms against the median step says by how much).
+///   (profiled_step_ms against the median step says by how much);
+/// - gemms: the matrix products (aten::mm, aten::addmm; forward and backward) by operand
+///   shapes, with the GFLOP/s each reaches, from further steps.
 struct TrainProfile {
-  std::vector<ProfileRow> phases, scopes, forward_ops, scope_ops, backward_nodes;
+  std::vector<ProfileRow> phases, scopes, forward_ops, scope_ops, backward_nodes, gemms;
   double profiled_step_ms = 0.0;
 };
 

@@ -371,6 +371,24 @@ TEST_F(Trainer, BenchTrainSplitsTheBatchOverLaunchedRanks) {
   EXPECT_NE(r.output.find("batch_size"), std::string::npos) << r.output;
 }
 
+TEST_F(Trainer, BenchTrainProfileListsTheMatrixProductsByShape) {
+  const fs::path dplan = test::dplan_executable();
+  if (!fs::exists(dplan)) GTEST_SKIP() << "dplan executable not built";
+  const auto r = test::run_command(dplan.string() +
+                                   " bench train --config tiny --batch-size 2 --steps 1 --warmup 0 "
+                                   "--profile --profile-steps 1 --json");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto j = nlohmann::json::parse(r.output.substr(r.output.find('{')));
+  const auto& gemms = j.at("profile").at("gemms");
+  ASSERT_FALSE(gemms.empty()) << r.output;
+  for (const auto& g : gemms) {
+    const auto name = g.at("name").get<std::string>();
+    EXPECT_TRUE(name.rfind("mm [", 0) == 0 || name.rfind("addmm [", 0) == 0) << name;
+    EXPECT_GT(g.at("gflops").get<double>(), 0.0) << name;
+    EXPECT_GT(g.at("calls").get<double>(), 0.0) << name;
+  }
+}
+
 TEST_F(Trainer, ARankWithoutItsPeerFailsClearly) {
   const fs::path dplan = test::dplan_executable();
   if (!fs::exists(dplan)) GTEST_SKIP() << "dplan executable not built";
