@@ -1,6 +1,7 @@
 // dplan bench train: training-step throughput against the GEMM ceiling (dplan/train/bench.hpp).
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <iostream>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -64,9 +65,21 @@ std::string profile_markdown(const train::TrainBenchResult& r) {
       "\nMatrix products by operand shapes (forward and backward; GEMM rate now {:.0f} "
       "GFLOP/s):\n\n| | ms per step | share | calls per step | GFLOP/s |\n|---|---|---|---|---|\n",
       r.gemm_gflops);
-  for (const auto& row : p.gemms)
+  double ms = 0.0, calls = 0.0, flops = 0.0;
+  for (const auto& row : p.gemms) {
+    ms += row.ms;
+    calls += row.calls;
+    flops += row.ms * 1e-3 * row.gflops * 1e9;
+  }
+  const std::size_t shown = std::min<std::size_t>(p.gemms.size(), 25);
+  for (std::size_t i = 0; i < shown; ++i) {
+    const auto& row = p.gemms[i];
     s += fmt::format("| {} | {:.1f} | {:.0f}% | {:g} | {:.0f} |\n", row.name, row.ms,
                      100.0 * row.ms / r.median_step_ms, row.calls, row.gflops);
+  }
+  s += fmt::format("| **all {} shapes** ({:.2f} GFLOP) | {:.1f} | {:.0f}% | {:g} | {:.0f} |\n",
+                   p.gemms.size(), flops * 1e-9, ms, 100.0 * ms / r.median_step_ms, calls,
+                   ms > 0 ? flops / (ms * 1e6) : 0.0);
   return s;
 }
 

@@ -392,6 +392,17 @@ void set_ceiling(const model::ModelConfig& mcfg, std::int64_t global_b, Distribu
   r.ceiling_samples_per_s = static_cast<double>(global_b) / (r.floor_ms * 1e-3);
 }
 
+// An autograd function's name as a table shows it: our custom functions
+// ("torch::autograd::CppNode<dplan::model::detail::(anonymous namespace)::GeluDropoutFunction>")
+// by their class name.
+std::string node_name(const std::string& name) {
+  const std::string node = "torch::autograd::CppNode<";
+  if (!starts_with(name, node.c_str()) || name.back() != '>') return name;
+  const std::string inner = name.substr(node.size(), name.size() - node.size() - 1);
+  const auto colons = inner.rfind("::");
+  return colons == std::string::npos ? inner : inner.substr(colons + 2);
+}
+
 // --profile: the phases, the scopes and backward nodes, and the operators of further steps.
 void profile_steps(BenchStep& one_step, const TrainBenchOptions& options,
                    const std::vector<StepTimes>& times, TrainProfile& pr) {
@@ -411,7 +422,8 @@ void profile_steps(BenchStep& one_step, const TrainBenchOptions& options,
     if (starts_with(name, "dplan/")) {
       scopes[name] = a;
     } else {
-      nodes[starts_with(name, node_prefix.c_str()) ? name.substr(node_prefix.size()) : name] = a;
+      nodes[node_name(starts_with(name, node_prefix.c_str()) ? name.substr(node_prefix.size())
+                                                             : name)] = a;
     }
   }
   pr.scopes = table(scopes, options.profile_steps, 64);
@@ -428,7 +440,7 @@ void profile_steps(BenchStep& one_step, const TrainBenchOptions& options,
       [&] {
         for (int i = 0; i < options.profile_steps; ++i) (void)one_step(gemm_first + i);
       },
-      options.profile_steps, 25);
+      options.profile_steps, 1000);
 }
 
 }  // namespace
