@@ -75,9 +75,9 @@ const char* linear_kernel_isa();
 /// once the kernel is in use with another cap, dplan::ConfigError for an unknown value.
 void set_linear_kernel_isa(const std::string& cap);
 
-/// The fused training kernels (dropout, the attention's small products; docs/training.md,
-/// "Speed"): on by default; off routes training through plain ATen ops with the same dropout
-/// masks. Process-wide.
+/// The fused training kernels (dropout, GELU with its dropout, LayerNorm, the attention's small
+/// products; docs/training.md, "Speed"): on by default; off routes training through plain ATen ops
+/// with the same dropout masks. Process-wide.
 void set_fused_training_kernels(bool on);
 bool fused_training_kernels();
 /// Another stream of dropout masks (default 0): to measure how much a training curve owes to

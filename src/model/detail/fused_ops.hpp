@@ -1,11 +1,12 @@
 // Fused training kernels for the elementwise chains that dominate the training step on a CPU
-// (docs/training.md, "Where a training step's time goes"): each is one pass over memory
-// forward and one backward, as an autograd function, where ATen needs several passes and a
-// per-element Mersenne Twister draw.
+// (docs/training.md, "Speed"): dropout, GELU with its dropout, LayerNorm, and the attention's
+// small products. Each is one pass over memory forward and one backward, as an autograd
+// function, where ATen needs several passes and a per-element Mersenne Twister draw.
 //
 //   std::uint64_t seed = draw_seed(generator);
 //   torch::Tensor y = fused_dropout(x, 0.1, seed);            // training
 //   torch::Tensor r = reference_dropout(x, 0.1, seed);        // the same values with ATen ops
+//   torch::Tensor h = fused_gelu_dropout(x, false, 0.1, seed); // dropout(gelu(x)), same mask
 //
 // The dropout mask is counter-based: element i of a call keeps with probability 1 - p, decided
 // by a 32-bit hash of (seed, i); it does not depend on the thread count or on the tensor's
