@@ -6,7 +6,7 @@
 #
 #   bench/train_throughput.sh [--dplan BIN] [--steps N]
 #
-# Run it on an idle machine: it is the machine's two cores that it measures. About 10 minutes.
+# Run it on an idle machine: it is the machine's two cores that it measures. About 4 minutes.
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 dplan="$here/../build/release/bin/dplan"
