@@ -114,21 +114,29 @@ void timed_end(const at::RecordFunction& fn, at::ObserverContext* ctx) {
   ++a.calls;
 }
 
-std::map<std::string, Acc> time_scopes(const std::function<void()>& body) {
-  std::map<std::string, Acc> out;
-  timed_scopes = &out;
-  const auto handle = at::addThreadLocalCallback(
-      at::RecordFunctionCallback(&timed_start, &timed_end)
-          .scopes({at::RecordScope::USER_SCOPE, at::RecordScope::BACKWARD_FUNCTION}));
+// Runs `body` with `callback` installed on this thread and `*sink` pointing at `target`; both
+// are undone however `body` ends.
+template <typename T>
+void with_callback(const at::RecordFunctionCallback& callback, T** sink, T* target,
+                   const std::function<void()>& body) {
+  *sink = target;
+  const auto handle = at::addThreadLocalCallback(callback);
   try {
     body();
   } catch (...) {
     at::removeCallback(handle);
-    timed_scopes = nullptr;
+    *sink = nullptr;
     throw;
   }
   at::removeCallback(handle);
-  timed_scopes = nullptr;
+  *sink = nullptr;
+}
+
+std::map<std::string, Acc> time_scopes(const std::function<void()>& body) {
+  std::map<std::string, Acc> out;
+  with_callback(at::RecordFunctionCallback(&timed_start, &timed_end)
+                    .scopes({at::RecordScope::USER_SCOPE, at::RecordScope::BACKWARD_FUNCTION}),
+                &timed_scopes, &out, body);
   return out;
 }
 
@@ -181,19 +189,10 @@ void gemm_end(const at::RecordFunction& /*fn*/, at::ObserverContext* ctx) {
 std::vector<ProfileRow> time_gemms(const std::function<void()>& body, int steps,
                                    std::size_t limit) {
   std::map<std::string, GemmAcc> acc;
-  timed_gemms = &acc;
-  const auto handle = at::addThreadLocalCallback(at::RecordFunctionCallback(&gemm_start, &gemm_end)
-                                                     .needsInputs(true)
-                                                     .scopes({at::RecordScope::FUNCTION}));
-  try {
-    body();
-  } catch (...) {
-    at::removeCallback(handle);
-    timed_gemms = nullptr;
-    throw;
-  }
-  at::removeCallback(handle);
-  timed_gemms = nullptr;
+  with_callback(at::RecordFunctionCallback(&gemm_start, &gemm_end)
+                    .needsInputs(true)
+                    .scopes({at::RecordScope::FUNCTION}),
+                &timed_gemms, &acc, body);
   std::vector<ProfileRow> rows;
   for (const auto& [name, a] : acc)
     rows.push_back({name, a.us * 1e-3 / steps, static_cast<double>(a.calls) / steps,
