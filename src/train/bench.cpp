@@ -194,6 +194,7 @@ std::vector<ProfileRow> time_gemms(const std::function<void()>& body, int steps,
                     .scopes({at::RecordScope::FUNCTION}),
                 &timed_gemms, &acc, body);
   std::vector<ProfileRow> rows;
+  rows.reserve(acc.size());
   for (const auto& [name, a] : acc)
     rows.push_back({name, a.us * 1e-3 / steps, static_cast<double>(a.calls) / steps,
                     a.us > 0 ? a.flops / (a.us * 1e3) : 0.0});

@@ -71,17 +71,17 @@ class KeepMask16 {
       : threshold_(_mm512_set1_epi64(static_cast<long long>(threshold))) {
     // SplitMix64's state for element i is seed + i G, advanced by G before the mix.
     const __m512i lanes = _mm512_setr_epi64(1, 2, 3, 4, 5, 6, 7, 8);
-    const __m512i first = _mm512_set1_epi64(
-        static_cast<long long>(seed + static_cast<std::uint64_t>(begin) * kGolden));
+    const std::uint64_t start = seed + static_cast<std::uint64_t>(begin) * kGolden;  // mod 2^64
     lo_ = _mm512_add_epi64(
-        first, _mm512_mullo_epi64(lanes, _mm512_set1_epi64(static_cast<long long>(kGolden))));
-    hi_ = _mm512_add_epi64(lo_, _mm512_set1_epi64(static_cast<long long>(8 * kGolden)));
+        _mm512_set1_epi64(static_cast<long long>(start)),
+        _mm512_mullo_epi64(lanes, _mm512_set1_epi64(static_cast<long long>(kGolden))));
+    hi_ = _mm512_add_epi64(lo_, _mm512_set1_epi64(static_cast<long long>(kGolden8)));
   }
 
   /// The next 16 decisions (bit j: element begin + 16 k + j is kept, at the k-th call).
   DPLAN_AVX512 __mmask16 next() {
     const auto m = static_cast<__mmask16>(keep8(lo_) | (static_cast<unsigned>(keep8(hi_)) << 8U));
-    const __m512i step = _mm512_set1_epi64(static_cast<long long>(16 * kGolden));
+    const __m512i step = _mm512_set1_epi64(static_cast<long long>(kGolden16));
     lo_ = _mm512_add_epi64(lo_, step);
     hi_ = _mm512_add_epi64(hi_, step);
     return m;
@@ -89,6 +89,7 @@ class KeepMask16 {
 
  private:
   static constexpr std::uint64_t kGolden = 0x9E3779B97F4A7C15ULL;
+  static constexpr std::uint64_t kGolden8 = 8 * kGolden, kGolden16 = 16 * kGolden;  // mod 2^64
 
   // splitmix64's mix of each lane, its high 32 bits compared with the threshold.
   DPLAN_AVX512 __mmask8 keep8(__m512i z) const {
