@@ -107,7 +107,8 @@ class KeepMask16 {
 
 constexpr std::int64_t kFloatLanes = 16;  // floats per AVX-512 register
 
-DPLAN_AVX512 inline __mmask16 tail_mask(std::int64_t left) {
+// The lanes of a register that hold one of `left` remaining elements.
+inline __mmask16 tail_mask(std::int64_t left) {
   return static_cast<__mmask16>(left >= kFloatLanes ? 0xFFFFU
                                                     : (1U << static_cast<unsigned>(left)) - 1U);
 }
@@ -278,7 +279,6 @@ DPLAN_AVX512 inline void gelu_tanh_ps(__m512 x, __m512* y, __m512* d) {
   *d = _mm512_fmadd_ps(_mm512_mul_ps(_mm512_mul_ps(half, x), sech2), du, h);
 }
 
-// y = gelu(x) f, d = gelu'(x) f over [begin, end), f the keep factors (none: 1).
 // y = gelu(x) f, d = gelu'(x) f over [begin, end), f = scale where kept (no dropout: 1).
 template <bool kTanh, bool kDrop>
 DPLAN_AVX512 void gelu_block(const float* x, float* y, float* d, std::int64_t begin,
@@ -304,7 +304,6 @@ DPLAN_AVX512 void gelu_block(const float* x, float* y, float* d, std::int64_t be
     _mm512_mask_storeu_ps(d + i, lanes, dv);
   }
 }
-#undef DPLAN_AVX512
 
 void gelu_dropout_forward(const float* x, float* y, float* d, std::int64_t n, bool tanh, bool drop,
                           std::uint64_t seed, std::uint32_t threshold, float scale) {
@@ -351,8 +350,6 @@ class GeluDropoutFunction : public torch::autograd::Function<GeluDropoutFunction
 // ---- LayerNorm ---------------------------------------------------------------------------------
 
 #ifdef DPLAN_X86_KERNELS
-#define DPLAN_AVX512 __attribute__((target("avx512f,avx512dq,avx512bw,avx512vl")))
-
 // Rows [r0, r1) of y = (x - mean) rstd w + b over the last dimension c (a multiple of 16); the
 // row statistics two-pass in registers and L1, kept for backward.
 DPLAN_AVX512 void layer_norm_rows(const float* x, const float* w, const float* b, float* y,
@@ -477,8 +474,6 @@ class LayerNormFunction : public torch::autograd::Function<LayerNormFunction> {
 // C [M, N] (row stride c_rs) = alpha * sum_k A(i, k) B[k, :], A(i, k) = a[i * a_rs + k * a_cs],
 // B rows contiguous (row stride b_rs). Columns in panels of up to 128 (8 registers), rows
 // one at a time: the panel's accumulators stay in registers over k.
-constexpr std::ptrdiff_t kLanes = 16;  // floats per AVX-512 register
-
 template <int NB>
 __attribute__((target("avx512f"))) void gemm_panel(std::int64_t m, std::int64_t k, const float* a,
                                                    std::int64_t a_rs, std::int64_t a_cs,
@@ -492,14 +487,15 @@ __attribute__((target("avx512f"))) void gemm_panel(std::int64_t m, std::int64_t 
       const __m512 av = _mm512_set1_ps(ai[p * a_cs]);
       const float* bp = b + p * b_rs;
       for (int j = 0; j + 1 < NB; ++j)
-        acc[j] = _mm512_fmadd_ps(av, _mm512_loadu_ps(bp + kLanes * j), acc[j]);
-      acc[NB - 1] =
-          _mm512_fmadd_ps(av, _mm512_maskz_loadu_ps(tail, bp + kLanes * (NB - 1)), acc[NB - 1]);
+        acc[j] = _mm512_fmadd_ps(av, _mm512_loadu_ps(bp + kFloatLanes * j), acc[j]);
+      acc[NB - 1] = _mm512_fmadd_ps(av, _mm512_maskz_loadu_ps(tail, bp + kFloatLanes * (NB - 1)),
+                                    acc[NB - 1]);
     }
     const __m512 al = _mm512_set1_ps(alpha);
     float* ci = c + i * c_rs;
-    for (int j = 0; j + 1 < NB; ++j) _mm512_storeu_ps(ci + kLanes * j, _mm512_mul_ps(al, acc[j]));
-    _mm512_mask_storeu_ps(ci + kLanes * (NB - 1), tail, _mm512_mul_ps(al, acc[NB - 1]));
+    for (int j = 0; j + 1 < NB; ++j)
+      _mm512_storeu_ps(ci + kFloatLanes * j, _mm512_mul_ps(al, acc[j]));
+    _mm512_mask_storeu_ps(ci + kFloatLanes * (NB - 1), tail, _mm512_mul_ps(al, acc[NB - 1]));
   }
 }
 
@@ -511,8 +507,8 @@ __attribute__((target("avx512f"))) void gemm_rows(std::int64_t m, std::int64_t n
   for (std::int64_t j0 = 0; j0 < n; j0 += 128) {
     const std::int64_t w = std::min<std::int64_t>(128, n - j0);
     const int nb = static_cast<int>((w + 15) / 16);
-    const int rem = static_cast<int>(w - kLanes * (nb - 1));
-    const auto tail = static_cast<__mmask16>(rem == 16 ? 0xFFFF : (1U << rem) - 1U);
+    const int rem = static_cast<int>(w - kFloatLanes * (nb - 1));
+    const __mmask16 tail = tail_mask(rem);
     const float* bj = b + j0;
     float* cj = c + j0;
     switch (nb) {
